@@ -1,0 +1,343 @@
+"""Barrett WAM joint logs: JSON JointState dumps, libbarrett CSVs, ROS1 JointState bags.
+
+Three on-disk shapes of one thing, a joint trajectory, become one
+:class:`JointTrajectory`. Logs are small, so loading is eager. Timestamps are
+checked, never repaired: a log whose time goes back (say, two runs appended to
+one file) is an error that names the line, so nothing is reordered silently.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from decimal import ROUND_HALF_EVEN, Decimal, InvalidOperation
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rsdata.converters import profiles
+from rsdata.errors import ProfileError, SourceError
+from rsdata.format.records import JointTrajectory, Recording
+
+KIND = "wam_log"
+_HEAD_BYTES = 4096
+_HEADER_WORDS = re.compile(r"time|joint|position|velocity|torque|effort", re.IGNORECASE)
+_TIME_SCALE = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_FORMATS = {".json": "json", ".csv": "csv", ".txt": "csv", ".bag": "bag"}
+
+
+@dataclass
+class _Log:
+    """One reader's output before validation; ``labels`` name each row in errors."""
+
+    names: list[str] | None  # None: the file carries no joint names
+    times: list[int]
+    position: np.ndarray  # (n, j)
+    velocity: np.ndarray
+    effort: np.ndarray
+    labels: list[str]
+    source: str
+    warnings: list[str] = field(default_factory=list)
+
+
+def detect(path: Path) -> bool:
+    """Cheap check (extension, first bytes, bag index) that ``path`` is a WAM joint log."""
+    fmt = _FORMATS.get(path.suffix.lower())
+    try:
+        if fmt == "bag":
+            return _bag_has_joint_states(path)
+        if fmt is None or not path.is_file():
+            return False
+        with path.open("rb") as handle:
+            head = handle.read(_HEAD_BYTES)
+    except Exception:  # noqa: BLE001 - detection never raises
+        return False
+    if fmt == "json":
+        return head.lstrip()[:1] in (b"[", b"{") and b'"position"' in head
+    first = next((ln.strip() for ln in head.decode("utf-8", "replace").splitlines() if ln.strip()), "")
+    fields = [f.strip() for f in first.split(",")]
+    return len(fields) > 1 and (all(_is_number(f) for f in fields) or bool(_HEADER_WORDS.search(first)))
+
+
+def open_recording(path: Path, profile: str | None = None) -> Recording:
+    """Read a WAM joint log (JSON, libbarrett CSV or ROS1 bag) into a :class:`Recording`."""
+    path = Path(path)
+    fmt = _FORMATS.get(path.suffix.lower())
+    if fmt is None:
+        raise SourceError(f"unsupported WAM log extension {path.suffix!r} (.json, .csv, .txt, .bag)", path)
+    prof = profiles.load(profile, section=KIND) if profile else {}
+    if prof.get("format", fmt) != fmt:
+        raise ProfileError(f"profile {profile!r} is for {prof['format']} logs, not {fmt}", path)
+    if fmt == "csv":
+        profile, prof = _csv_profile(path, profile, prof)
+    log = {"json": _read_json, "csv": _read_csv, "bag": _read_bag}[fmt](path, prof)
+    joints = _trajectory(path, prof, log)
+    device = {"format": fmt, "joints": str(len(joints.names)), "log": log.source}
+    if prof.get("robot") or fmt != "bag":
+        device["robot"] = str(prof.get("robot", "Barrett WAM"))
+    if profile:
+        device["profile"] = str(profile)
+    if len(joints) > 1:
+        device["rate_hz"] = f"{1e9 / float(np.median(np.diff(joints.timestamp_ns))):.3f}"
+    return Recording(source=path, kind=KIND, episode=_episode(path), joints=joints, streams=(),
+                     device=device, warnings=list(log.warnings))
+
+
+def _trajectory(path: Path, prof: dict[str, Any], log: _Log) -> JointTrajectory:
+    """Validate times and shapes, pick joint names, and build the trajectory."""
+    if not log.times:
+        raise SourceError("the log holds no samples", path)
+    t = np.asarray(log.times, dtype=np.int64)
+    _check_times(path, t, log.labels)
+    width = log.position.shape[1]
+    chosen = list(prof.get("joints") or log.names or [f"joint_{i + 1}" for i in range(width)])
+    if len(chosen) != width:
+        raise SourceError(f"{len(chosen)} joint names ({', '.join(chosen)}) for {width} joints", path)
+    return JointTrajectory(names=tuple(chosen), timestamp_ns=t, position=log.position,
+                           velocity=log.velocity, effort=log.effort, source=log.source)
+
+
+def _check_times(path: Path, t: np.ndarray, labels: list[str]) -> None:
+    """Require times >= 0 and strictly increasing; name the first row that is not."""
+    negative = np.flatnonzero(t < 0)
+    if negative.size:
+        i = int(negative[0])
+        raise SourceError(f"negative time {t[i] / 1e9:.9g} s", path, labels[i])
+    steps = np.flatnonzero(np.diff(t) <= 0)
+    if steps.size:
+        i = int(steps[0]) + 1
+        what = "repeats" if t[i] == t[i - 1] else "goes back"
+        raise SourceError(
+            f"time {what}: {t[i] / 1e9:.9g} s after {t[i - 1] / 1e9:.9g} s ({labels[i - 1]}); "
+            "timestamps must strictly increase and are never reordered", path, labels[i])
+
+
+def _to_ns(value: Any, scale: int, path: Path, where: str) -> int:
+    """Exact decimal conversion of a time value (text or number) to integer nanoseconds."""
+    try:
+        if isinstance(value, bool) or value is None:
+            raise InvalidOperation
+        number = Decimal(value if isinstance(value, str) else repr(value))
+    except (InvalidOperation, TypeError, ValueError):
+        raise SourceError(f"time {value!r} is not a number", path, where) from None
+    if not number.is_finite():
+        raise SourceError(f"time is {value!r}: NaN or infinite times are invalid", path, where)
+    return int((number * scale).to_integral_value(ROUND_HALF_EVEN))
+
+
+def _time_scale(prof: dict[str, Any], path: Path) -> int:
+    unit = prof.get("time_unit", "s")
+    if unit not in _TIME_SCALE:
+        raise ProfileError(f"time_unit {unit!r} is not one of {', '.join(_TIME_SCALE)}", path)
+    return _TIME_SCALE[unit]
+
+
+def _read_json(path: Path, prof: dict[str, Any]) -> _Log:
+    """Read a JSON array (or ``{"samples": [...]}``) of ``{time, position, velocity, effort}``."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise SourceError(f"invalid JSON: {exc.msg}", path, f"line {exc.lineno}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SourceError(f"cannot read JSON log: {exc}", path) from None
+    samples = data.get("samples") if isinstance(data, dict) else data
+    if not isinstance(samples, list):
+        raise SourceError("expected a JSON array of joint samples (or an object with 'samples')", path)
+    keys = [prof.get(f"{q}_key", q) for q in ("time", "position", "velocity", "effort")]
+    scale = _time_scale(prof, path)
+    times: list[int] = []
+    rows: list[list[np.ndarray]] = []
+    width = 0
+    for i, sample in enumerate(samples):
+        where = f"sample {i}"
+        if not isinstance(sample, dict) or keys[0] not in sample or not sample.get(keys[1]):
+            raise SourceError(f"sample lacks {keys[0]!r} or {keys[1]!r}", path, where)
+        times.append(_to_ns(sample[keys[0]], scale, path, where))
+        width = width or len(sample[keys[1]])
+        rows.append([_vector(sample.get(k), width, k, path, where, required=k == keys[1])
+                     for k in keys[1:]])
+    names = samples[0].get("name") if samples and isinstance(samples[0].get("name"), list) else None
+    pos, vel, eff = (np.array([r[q] for r in rows]).reshape(len(rows), width) for q in range(3))
+    return _Log(names, times, pos, vel, eff, [f"sample {i}" for i in range(len(samples))], "json")
+
+
+def _vector(values: Any, width: int, key: str, path: Path, where: str, required: bool) -> np.ndarray:
+    """One per-joint array of a sample; absent optional quantities become NaN."""
+    if not required and (values is None or len(values) == 0):
+        return np.full(width, np.nan)
+    try:
+        array = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SourceError(f"{key!r} holds non-numeric values", path, where) from None
+    if array.shape != (width,):
+        raise SourceError(f"{key!r} has {array.size} values, expected {width} (one per joint)", path, where)
+    return array
+
+
+def _csv_profile(path: Path, name: str | None, prof: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """Return the given CSV profile or the one shipped profile whose column count fits the file."""
+    if prof:
+        return str(name), prof
+    first = _first_data_fields(path)
+    fits: dict[str, int] = {}
+    for candidate in profiles.available():
+        try:
+            cand = profiles.load(candidate)
+        except ProfileError:
+            continue  # another kind's broken profile must not block this one
+        if cand.get("kind") == KIND and cand.get("format") == "csv":
+            fits[candidate] = _column_count(cand)
+    matches = [n for n, cols in fits.items() if cols == len(first)]
+    if len(matches) != 1:
+        known = ", ".join(f"{n}: {c} columns" for n, c in fits.items())
+        raise SourceError(f"{len(first)} columns fit {'several' if matches else 'no'} shipped profiles "
+                          f"({known}); pass a profile naming the column layout", path)
+    return matches[0], profiles.load(matches[0])
+
+
+def _first_data_fields(path: Path) -> list[str]:
+    with path.open(encoding="utf-8", errors="replace") as handle:
+        for line in handle:
+            fields = [f.strip() for f in line.split(",")]
+            if line.strip() and _is_number(fields[0]):
+                return fields
+    raise SourceError("the log holds no numeric rows", path)
+
+
+def _column_count(prof: dict[str, Any]) -> int:
+    layout = prof.get("layout") or []
+    return sum(1 if group == "time" else len(prof.get("joints", ())) for group in layout)
+
+
+def _read_csv(path: Path, prof: dict[str, Any]) -> _Log:
+    """Read a libbarrett PeriodicDataLogger CSV laid out as the profile's ``layout`` says."""
+    layout, width = list(prof.get("layout") or []), len(prof.get("joints") or ())
+    if "time" not in layout or not width:
+        raise ProfileError("a CSV profile needs 'joints' and a 'layout' containing 'time'", path)
+    starts, col = {}, 0
+    for group in layout:
+        starts[group], col = col, col + (1 if group == "time" else width)
+    scale = _time_scale(prof, path)
+    lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    times: list[int] = []
+    rows: list[list[float]] = []
+    labels: list[str] = []
+    for lineno, line in enumerate(lines, start=1):
+        fields = [f.strip() for f in line.split(",")]
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        where = f"line {lineno}"
+        if not _is_number(fields[0]):
+            if rows and _HEADER_WORDS.search(line):
+                raise _second_run_error(path, lines, lineno, labels[-1], starts["time"])
+            if rows:
+                raise SourceError(f"non-numeric first field {fields[0][:40]!r}", path, where)
+            continue  # a header line before the first row
+        if len(fields) != col:
+            raise SourceError(f"{len(fields)} columns, expected {col} (profile layout)", path, where)
+        try:
+            rows.append([float(f) for f in fields])
+        except ValueError:
+            raise SourceError("non-numeric value in a data row", path, where) from None
+        times.append(_to_ns(fields[starts["time"]], scale, path, where))
+        labels.append(where)
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), col)
+
+    def group(key: str) -> np.ndarray:
+        name = prof.get(key, key)
+        if not name:
+            return np.full((len(rows), width), np.nan)
+        if name not in starts or name == "time":
+            raise ProfileError(f"{key} = {name!r} is not a joint group of the layout", path)
+        return table[:, starts[name]:starts[name] + width]
+
+    return _Log(None, times, group("position"), group("velocity"), group("effort"), labels,
+                "libbarrett PeriodicDataLogger csv")
+
+
+def _second_run_error(path: Path, lines: list[str], header: int, last: str, time_col: int) -> SourceError:
+    """Explain a header line after data rows (``last`` = "line N"): a second run appended."""
+    def time_of(line: str) -> str:
+        fields = line.split(",")
+        return fields[time_col].strip() if len(fields) > time_col else "?"
+
+    previous = time_of(lines[int(last.split()[1]) - 1])
+    following = next(((n, ln) for n, ln in enumerate(lines[header:], start=header + 1) if ln.strip()), None)
+    if following is None:
+        return SourceError("second header line after the data rows; split the file there", path,
+                           f"line {header}")
+    lineno, line = following
+    now = time_of(line)
+    return SourceError(
+        f"second header found at line {header} and time restarts ({previous} s at {last}, then {now} s "
+        f"at line {lineno}): the file holds several runs appended together; split it at line {header} "
+        "into one file per run", path, f"line {lineno}")
+
+
+def _bag_has_joint_states(path: Path) -> bool:
+    from rosbags.rosbag1 import Reader
+
+    with Reader(path) as reader:
+        topics = [(c.topic, c.msgtype) for c in reader.connections]
+    realsense = any(name.startswith("/device_0/") for name, _ in topics)
+    return not realsense and any(msgtype == _JOINT_STATE for _, msgtype in topics)
+
+
+def _read_bag(path: Path, prof: dict[str, Any]) -> _Log:
+    """Read one ``sensor_msgs/JointState`` topic of a ROS1 bag (header stamps, else bag time)."""
+    from rosbags.rosbag1 import Reader, ReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS1_NOETIC)
+    try:
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if c.msgtype == _JOINT_STATE]
+            topics = sorted({c.topic for c in conns})
+            topic = prof.get("topic") or (topics[0] if len(topics) == 1 else None)
+            if topic not in topics:
+                raise SourceError(f"choose a JointState topic with a profile 'topic' (found: "
+                                  f"{', '.join(topics) or 'none'})", path)
+            chosen = [c for c in conns if c.topic == topic]
+            msgs = [(t, typestore.deserialize_ros1(raw, c.msgtype)) for c, t, raw in reader.messages(chosen)]
+    except ReaderError as exc:
+        raise SourceError(f"cannot read ROS1 bag: {exc}", path) from None
+    names = list(msgs[0][1].name) if msgs else []
+    times, pos, labels, warnings = [], [], [], []
+    extra: dict[str, list[np.ndarray]] = {"velocity": [], "effort": []}
+    for i, (bag_ns, msg) in enumerate(msgs):
+        where = f"message {i}"
+        if list(msg.name) != names:
+            raise SourceError(f"joint names change on {topic}: {list(msg.name)} after {names}", path, where)
+        stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        times.append(stamp or bag_ns)
+        pos.append(_vector(msg.position, len(names), "position", path, where, required=True))
+        for key in extra:
+            extra[key].append(np.asarray(getattr(msg, key), dtype=np.float64))
+        labels.append(where)
+    arrays = []
+    for key, values in extra.items():
+        if any(v.size not in (0, len(names)) for v in values):
+            sizes = sorted({v.size for v in values})
+            warnings.append(f"{topic}: {key} has {sizes} values for {len(names)} joints; stored as NaN")
+            values = [np.empty(0)] * len(values)
+        arrays.append(np.array([v if v.size else np.full(len(names), np.nan) for v in values]))
+    shape = (len(msgs), len(names))
+    pos_a, vel_a, eff_a = (np.asarray(a, dtype=np.float64).reshape(shape) for a in (pos, *arrays))
+    return _Log(names or None, times, pos_a, vel_a, eff_a, labels, f"ros1 bag {topic}", warnings)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _episode(path: Path) -> str:
+    """Episode name from the file stem: lowercase ``[a-z0-9_-]``."""
+    name = re.sub(r"[^a-z0-9_-]+", "_", path.stem.lower()).strip("_")
+    return name or "episode"

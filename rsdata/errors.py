@@ -1,0 +1,48 @@
+"""The project's error hierarchy: one root, a class per stage.
+
+Every error names the file and, where known, the place inside it (line, row,
+byte offset, frame), so the CLI can print it as one line and exit non-zero.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class RsdataError(Exception):
+    """Root of every error rsdata raises on purpose."""
+
+    def __init__(self, message: str, path: str | Path | None = None, where: str | None = None) -> None:
+        self.message = message
+        self.path = Path(path) if path is not None else None
+        self.where = where
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        prefix = ""
+        if self.path is not None:
+            prefix = f"{self.path}"
+            if self.where:
+                prefix += f" ({self.where})"
+            prefix += ": "
+        return prefix + self.message
+
+
+class SourceError(RsdataError):
+    """A source recording, video or log cannot be read or is malformed."""
+
+
+class UnknownSourceError(SourceError):
+    """No converter recognises the source."""
+
+
+class ProfileError(RsdataError):
+    """A converter profile (topic map, column layout) is missing or invalid."""
+
+
+class DatasetError(RsdataError):
+    """A dataset folder is missing, damaged, or of an unsupported format version."""
+
+
+class IngestError(RsdataError):
+    """One or more sources failed to ingest (the others still landed)."""

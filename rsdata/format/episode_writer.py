@@ -1,0 +1,382 @@
+"""Write one episode folder (MCAP + Parquet tables) from a :class:`Recording`.
+
+The folder is written in a temporary place chosen by the caller; committing it
+(rename + manifest) is the ingest stage's job. Reading the source, encoding
+colour and compressing MCAP chunks overlap: a reader thread prefetches frames,
+a thread pool encodes JPEG/PNG, libx264 runs its own threads for H.264.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+from collections import deque
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from rsdata import __version__
+from rsdata.errors import SourceError
+from rsdata.format import align, codecs, mcap_streams, tables
+from rsdata.format.layout import MCAP, TABLE_FILES
+from rsdata.format.records import COLOR, DEPTH, Frame, Recording, StreamSpec
+
+DEFAULT_CODEC = "jpeg"
+CHUNK_SIZE = 4 * 1024 * 1024
+
+
+@dataclass(frozen=True)
+class WriteOptions:
+    """How an episode is encoded; stored in the manifest with the episode."""
+
+    codec: str = DEFAULT_CODEC
+    jpeg_quality: int = codecs.DEFAULT_JPEG_QUALITY
+    gop: int = codecs.DEFAULT_GOP
+    crf: int = codecs.DEFAULT_CRF
+    workers: int = 1
+
+    def as_dict(self) -> dict[str, Any]:
+        """The options that change the written bytes (not ``workers``)."""
+        d = asdict(self)
+        d.pop("workers")
+        return d
+
+
+@dataclass
+class _StreamRows:
+    timestamps: list[int] = field(default_factory=list)
+    sensor: list[int | None] = field(default_factory=list)
+    counters: list[int | None] = field(default_factory=list)
+    keyframes: list[int] = field(default_factory=list)
+
+
+def _prefetch(frames: Iterator[Frame], depth: int = 64) -> Iterator[Frame]:
+    """Run the source iterator in a thread so decoding overlaps encoding and writing."""
+    box: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def pump() -> None:
+        try:
+            for item in frames:
+                if stop.is_set():
+                    return
+                box.put(item)
+            box.put(done)
+        except BaseException as exc:  # handed to the consumer, re-raised there
+            box.put(exc)
+
+    thread = threading.Thread(target=pump, name="rsdata-prefetch", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = box.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():
+            try:
+                box.get_nowait()
+            except queue.Empty:
+                thread.join(0.05)
+
+
+class _ColorEncoder:
+    """Encodes the colour frames of one stream in order, with bounded parallelism."""
+
+    def __init__(self, spec: StreamSpec, options: WriteOptions, pool: ThreadPoolExecutor) -> None:
+        self.codec = options.codec
+        self._options = options
+        self._pool = pool
+        self._h264: codecs.H264Encoder | None = None
+        self._spec = spec
+
+    def submit(self, image: np.ndarray) -> Future[list[codecs.EncodedFrame]] | list[codecs.EncodedFrame]:
+        if self.codec == "h264":
+            if self._h264 is None:
+                self._h264 = codecs.H264Encoder(
+                    image.shape[1], image.shape[0], self._spec.fps or 30.0, self._options.gop, self._options.crf
+                )
+            return self._h264.encode(image)
+        quality = self._options.jpeg_quality
+        return self._pool.submit(lambda: [codecs.EncodedFrame(codecs.encode_still(image, self.codec, quality), True)])
+
+    def flush(self) -> list[codecs.EncodedFrame]:
+        return self._h264.flush() if self._h264 is not None else []
+
+
+class EpisodeWriter:
+    """Streams a recording into ``out_dir``; call :meth:`write` once."""
+
+    def __init__(self, recording: Recording, out_dir: Path, options: WriteOptions) -> None:
+        if options.codec not in codecs.COLOR_CODECS:
+            raise ValueError(f"unknown colour codec {options.codec!r} (choose from {', '.join(codecs.COLOR_CODECS)})")
+        self.recording = recording
+        self.out_dir = out_dir
+        self.options = options
+        self._specs = {s.name: s for s in recording.streams}
+        self._rows: dict[str, _StreamRows] = {name: _StreamRows() for name in self._specs}
+
+    def write(self, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+        """Write the MCAP and the tables; return the episode row."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        with (self.out_dir / MCAP).open("wb") as handle:
+            writer = McapWriter(handle, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+            writer.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+            channels = mcap_streams.ChannelRegistry(writer)
+            self._write_frames(writer, channels, progress)
+            self._write_joints(writer, channels)
+            self._write_imu(writer, channels)
+            writer.add_metadata("rsdata.episode", self._mcap_metadata())
+            writer.finish()
+        frames = self._frames_table()
+        pq.write_table(frames, self.out_dir / TABLE_FILES["frames"])
+        if self.recording.joints is not None:
+            pq.write_table(self._joints_table(), self.out_dir / TABLE_FILES["joints"])
+        if self.recording.imu:
+            pq.write_table(self._imu_table(), self.out_dir / TABLE_FILES["imu"])
+        row = self._episode_row(frames)
+        pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), self.out_dir / TABLE_FILES["episode"])
+        return row
+
+    # -- camera streams -------------------------------------------------------------------------
+
+    def _register_streams(self, channels: mcap_streams.ChannelRegistry) -> None:
+        for spec in self.recording.streams:
+            meta = {"stream": spec.name, "kind": spec.kind, "fps": f"{spec.fps or 0:g}"}
+            if spec.depth_scale is not None:
+                meta["depth_scale_m_per_unit"] = repr(spec.depth_scale)
+            topic = mcap_streams.image_topic(spec.name)
+            if spec.kind == COLOR:
+                meta["codec"] = self.options.codec
+                channels.protobuf(topic, mcap_streams.color_message_class(self.options.codec), meta)
+            else:
+                channels.protobuf(topic, RawImage, meta)
+            if spec.intrinsics is not None:
+                channels.protobuf(mcap_streams.calibration_topic(spec.name), CameraCalibration)
+
+    def _write_frames(
+        self, writer: McapWriter, channels: mcap_streams.ChannelRegistry, progress: Callable[[int], None] | None
+    ) -> None:
+        self._register_streams(channels)
+        pending: deque[tuple[str, int, Any]] = deque()
+        encoders: dict[str, _ColorEncoder] = {}
+        workers = max(1, self.options.workers)
+        with ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rsdata-encode") as pool:
+            for frame in _prefetch(self.recording.frames()):
+                spec = self._check(frame)
+                rows = self._rows[spec.name]
+                index = len(rows.timestamps)
+                if index == 0 and spec.intrinsics is not None:
+                    msg = mcap_streams.calibration_message(spec.name, frame.timestamp_ns, spec.intrinsics)
+                    self._add(writer, channels, mcap_streams.calibration_topic(spec.name), frame.timestamp_ns, 0, msg)
+                rows.timestamps.append(frame.timestamp_ns)
+                rows.sensor.append(frame.sensor_timestamp_ns)
+                rows.counters.append(frame.frame_counter)
+                if spec.kind == COLOR:
+                    encoder = encoders.setdefault(spec.name, _ColorEncoder(spec, self.options, pool))
+                    pending.append((spec.name, index, encoder.submit(frame.image)))
+                else:
+                    rows.keyframes.append(index)
+                    msg = mcap_streams.raw_image_message(spec.name, frame.timestamp_ns, frame.image)
+                    self._add(writer, channels, mcap_streams.image_topic(spec.name), frame.timestamp_ns, index, msg)
+                while pending and (len(pending) > 4 * workers or _ready(pending[0][2])):
+                    self._drain_one(writer, channels, pending)
+                if progress is not None:
+                    progress(1)
+            while pending:
+                self._drain_one(writer, channels, pending)
+            for name, encoder in encoders.items():
+                self._write_color(writer, channels, name, encoder.flush())
+        h264_counts = {n: len(self._rows[n].keyframes) for n in encoders}
+        for name, written in h264_counts.items():
+            if written != len(self._rows[name].timestamps):
+                raise SourceError(f"{name}: encoder returned {written} of {len(self._rows[name].timestamps)} frames")
+
+    def _drain_one(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry, pending: deque) -> None:
+        name, _index, result = pending.popleft()
+        packets = result.result() if isinstance(result, Future) else result
+        self._write_color(writer, channels, name, packets)
+
+    def _write_color(
+        self, writer: McapWriter, channels: mcap_streams.ChannelRegistry, name: str, packets: list[codecs.EncodedFrame]
+    ) -> None:
+        rows = self._rows[name]
+        for packet in packets:
+            index = len(rows.keyframes)
+            ts = rows.timestamps[index]
+            rows.keyframes.append(index if packet.keyframe else rows.keyframes[-1])
+            msg = mcap_streams.color_message(name, ts, packet.data, self.options.codec)
+            self._add(writer, channels, mcap_streams.image_topic(name), ts, index, msg)
+
+    def _check(self, frame: Frame) -> StreamSpec:
+        spec = self._specs.get(frame.stream)
+        where = f"{frame.stream} frame {len(self._rows[frame.stream].timestamps) if spec else '?'}"
+        if spec is None:
+            raise SourceError(f"frame of undeclared stream {frame.stream!r}", self.recording.source, where)
+        if frame.image.shape[:2] != (spec.height, spec.width):
+            raise SourceError(
+                f"image is {frame.image.shape[1]}x{frame.image.shape[0]}, stream declares {spec.width}x{spec.height}",
+                self.recording.source,
+                where,
+            )
+        previous = self._rows[spec.name].timestamps
+        if previous and frame.timestamp_ns < previous[-1]:
+            raise SourceError("timestamp goes back in time", self.recording.source, where)
+        if frame.timestamp_ns < 0:
+            raise SourceError("negative timestamp", self.recording.source, where)
+        return spec
+
+    @staticmethod
+    def _add(writer: McapWriter, channels: mcap_streams.ChannelRegistry, topic: str, ns: int, seq: int, msg: Any) -> None:
+        writer.add_message(
+            channel_id=channels.channels[topic], log_time=ns, publish_time=ns, sequence=seq, data=msg.SerializeToString()
+        )
+
+    # -- other rates ----------------------------------------------------------------------------
+
+    def _write_joints(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry) -> None:
+        joints = self.recording.joints
+        if joints is None or len(joints) == 0:
+            return
+        channel = channels.protobuf(mcap_streams.JOINTS_TOPIC, JointStates, {"joints": ",".join(joints.names)})
+        for i, ns in enumerate(joints.timestamp_ns.tolist()):
+            msg = mcap_streams.joint_states_message(ns, joints.names, joints.position[i], joints.velocity[i], joints.effort[i])
+            writer.add_message(channel_id=channel, log_time=ns, publish_time=ns, sequence=i, data=msg.SerializeToString())
+
+    def _write_imu(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry) -> None:
+        for samples in self.recording.imu:
+            channel = channels.json(mcap_streams.imu_topic(samples.sensor), mcap_streams.IMU_JSON_SCHEMA)
+            for i, ns in enumerate(samples.timestamp_ns.tolist()):
+                payload = mcap_streams.imu_payload(ns, samples.xyz[i])
+                writer.add_message(channel_id=channel, log_time=ns, publish_time=ns, sequence=i, data=payload)
+
+    # -- tables ---------------------------------------------------------------------------------
+
+    def _frames_table(self) -> pa.Table:
+        columns: dict[str, list[Any]] = {name: [] for name in tables.FRAMES.names}
+        stamps = {n: np.asarray(r.timestamps, dtype=np.int64) for n, r in self._rows.items()}
+        pairs = self._pairs(stamps)
+        for name, rows in self._rows.items():
+            n = len(rows.timestamps)
+            spec = self._specs[name]
+            counters = None if any(c is None for c in rows.counters) else np.asarray(rows.counters, dtype=np.int64)
+            columns["episode"] += [self.recording.episode] * n
+            columns["stream"] += [name] * n
+            columns["frame_index"] += list(range(n))
+            columns["timestamp_ns"] += rows.timestamps
+            columns["sensor_timestamp_ns"] += rows.sensor
+            columns["frame_counter"] += rows.counters
+            columns["gap_before"] += align.gaps_before(stamps[name], counters, spec.fps).tolist()
+            columns["keyframe_index"] += rows.keyframes
+            pair = pairs.get(name)
+            columns["pair_index"] += [None] * n if pair is None else [int(p) if p >= 0 else None for p in pair]
+            columns["command"] += [None] * n
+            columns["action"] += [None] * n
+        return pa.table(columns, schema=tables.FRAMES)
+
+    def _pairs(self, stamps: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if COLOR not in stamps or DEPTH not in stamps:
+            return {}
+        tol = align.pairing_tolerance_ns(self._specs[COLOR].fps, self._specs[DEPTH].fps)
+        return {
+            COLOR: align.pair_nearest(stamps[COLOR], stamps[DEPTH], tol),
+            DEPTH: align.pair_nearest(stamps[DEPTH], stamps[COLOR], tol),
+        }
+
+    def _joints_table(self) -> pa.Table:
+        j = self.recording.joints
+        assert j is not None
+        return pa.table(
+            {
+                "episode": [self.recording.episode] * len(j),
+                "timestamp_ns": j.timestamp_ns,
+                "position": list(j.position),
+                "velocity": list(j.velocity),
+                "effort": list(j.effort),
+            },
+            schema=tables.JOINTS,
+        )
+
+    def _imu_table(self) -> pa.Table:
+        parts = []
+        for s in self.recording.imu:
+            parts.append(
+                pa.table(
+                    {
+                        "episode": [self.recording.episode] * len(s),
+                        "sensor": [s.sensor] * len(s),
+                        "timestamp_ns": s.timestamp_ns,
+                        "x": s.xyz[:, 0],
+                        "y": s.xyz[:, 1],
+                        "z": s.xyz[:, 2],
+                    },
+                    schema=tables.IMU,
+                )
+            )
+        return pa.concat_tables(parts)
+
+    def _episode_row(self, frames: pa.Table) -> dict[str, Any]:
+        rec = self.recording
+        times = [t for r in self._rows.values() for t in r.timestamps]
+        if rec.joints is not None and len(rec.joints):
+            times += [int(rec.joints.timestamp_ns[0]), int(rec.joints.timestamp_ns[-1])]
+        for s in rec.imu:
+            if len(s):
+                times += [int(s.timestamp_ns[0]), int(s.timestamp_ns[-1])]
+        start, end = (min(times), max(times)) if times else (0, 0)
+        main = self._specs.get(COLOR) or self._specs.get(DEPTH)
+        depth = self._specs.get(DEPTH)
+        gaps = frames.column("gap_before").to_pylist()
+        return {
+            "episode": rec.episode,
+            "source": str(rec.source),
+            "source_kind": rec.kind,
+            "source_sha256": None,
+            "start_ns": start,
+            "end_ns": end,
+            "duration_s": (end - start) / 1e9,
+            "color_frames": len(self._rows[COLOR].timestamps) if COLOR in self._rows else 0,
+            "depth_frames": len(self._rows[DEPTH].timestamps) if DEPTH in self._rows else 0,
+            "joint_samples": len(rec.joints) if rec.joints is not None else 0,
+            "imu_samples": sum(len(s) for s in rec.imu),
+            "dropped_frames": int(sum(gaps)),
+            "lost_frames": int(sum(rec.lost_frames.values())),
+            "color_codec": self.options.codec if COLOR in self._specs else None,
+            "width": main.width if main else None,
+            "height": main.height if main else None,
+            "fps": main.fps if main else None,
+            "depth_scale": depth.depth_scale if depth else None,
+            "joint_names": list(rec.joints.names) if rec.joints is not None else [],
+            "task": rec.device.get("task"),
+            "annotations_dir": str(rec.annotations_dir) if rec.annotations_dir else None,
+            "streams_json": json.dumps([asdict(s) for s in rec.streams]),
+            "device_json": json.dumps(rec.device),
+            "warnings": list(rec.warnings),
+        }
+
+    def _mcap_metadata(self) -> dict[str, str]:
+        rec = self.recording
+        meta = {"episode": rec.episode, "source_kind": rec.kind, "source": rec.source.name}
+        meta.update({f"device.{k}": str(v) for k, v in rec.device.items()})
+        return meta
+
+
+def _ready(item: Any) -> bool:
+    return not isinstance(item, Future) or item.done()

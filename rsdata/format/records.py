@@ -1,0 +1,111 @@
+"""Records that flow from converters to the dataset writer.
+
+Converters produce a :class:`Recording`; the episode writer consumes it. All times
+are integer nanoseconds. Images are numpy arrays: colour ``HxWx3 uint8`` in RGB
+order, depth ``HxW uint16`` in device units (multiply by ``depth_scale`` for
+metres), infrared ``HxW uint8``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+COLOR = "color"
+DEPTH = "depth"
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics of one camera stream."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion_model: str = "plumb_bob"
+    coeffs: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """One image stream of a recording: its geometry, rate and calibration."""
+
+    name: str
+    kind: str  # "color" | "depth" | "infrared"
+    width: int
+    height: int
+    fps: float | None = None
+    encoding: str = "rgb8"
+    intrinsics: CameraIntrinsics | None = None
+    depth_scale: float | None = None  # metres per depth unit
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One image of one stream, with its real timestamp and device counter."""
+
+    stream: str
+    timestamp_ns: int
+    image: np.ndarray
+    frame_counter: int | None = None
+    sensor_timestamp_ns: int | None = None
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """Arm joint samples at their own rate; missing quantities are NaN."""
+
+    names: tuple[str, ...]
+    timestamp_ns: np.ndarray  # (n,) int64, strictly increasing
+    position: np.ndarray  # (n, j) float64
+    velocity: np.ndarray  # (n, j) float64
+    effort: np.ndarray  # (n, j) float64
+    source: str = ""
+
+    def __len__(self) -> int:
+        return int(self.timestamp_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class ImuSamples:
+    """Samples of one motion sensor (``accel`` in m/s^2 or ``gyro`` in rad/s)."""
+
+    sensor: str
+    timestamp_ns: np.ndarray  # (n,) int64
+    xyz: np.ndarray  # (n, 3) float64
+
+    def __len__(self) -> int:
+        return int(self.timestamp_ns.shape[0])
+
+
+@dataclass
+class Recording:
+    """What a converter yields for one source: metadata now, frames lazily.
+
+    ``frames`` is a callable returning a fresh iterator in timestamp order so the
+    writer can stream a long recording without holding it in memory.
+    """
+
+    source: Path
+    kind: str
+    episode: str
+    streams: tuple[StreamSpec, ...] = ()
+    frames: Callable[[], Iterator[Frame]] = lambda: iter(())
+    joints: JointTrajectory | None = None
+    imu: tuple[ImuSamples, ...] = ()
+    device: dict[str, str] = field(default_factory=dict)
+    annotations_dir: Path | None = None
+    stream_metadata: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    # Filled while frames are iterated (e.g. undecodable video frames).
+    lost_frames: dict[str, int] = field(default_factory=dict)
+
+    def stream(self, name: str) -> StreamSpec | None:
+        """Return the stream called ``name`` or ``None``."""
+        return next((s for s in self.streams if s.name == name), None)
