@@ -169,7 +169,7 @@ class Episode:
         end = int(rows.at[last, "timestamp_ns"])
         try:
             for _schema, _channel, message in self._mcap().iter_messages(
-                topics=[mcap_streams.image_topic(stream)], start_time=start, end_time=end + 1
+                topics=[mcap_streams.image_topic(stream)], starting_at=start, ending_at=end
             ):
                 if first <= message.sequence <= last:
                     yield message.sequence, message.data

@@ -1,0 +1,60 @@
+"""``rsdata info DATASET``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command("info", help="Episodes, frames, streams, duration, size on disk and gaps.\n\nExample: rsdata info my_dataset --json")(
+        info_command
+    )
+
+
+def _mib(n: int) -> str:
+    return f"{n / 2**20:.1f} MiB"
+
+
+def info_command(
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+) -> None:
+    from rsdata.info import dataset_info
+
+    info = dataset_info(dataset)
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    console = Console()
+    console.print(
+        f"[bold]{info['dataset']}[/]  format v{info['format_version']}  ({info['creator']})  "
+        f"{info['episodes']} episodes, {info['frames']} frames, {info['duration_s']:.1f} s, {_mib(info['bytes'])}, "
+        f"{info['gaps']} gaps ({info['dropped_frames']} dropped frames)",
+        highlight=False,
+    )
+    table = Table("episode", "kind", "frames", "streams", "duration", "fps", "size", "codec", "gaps", "lost")
+    for e in info["per_episode"]:
+        frames = ", ".join(f"{k} {v}" for k, v in e["frames"].items()) or "-"
+        if e["joint_samples"]:
+            frames += f"{', ' if e['frames'] else ''}joints {e['joint_samples']}"
+        table.add_row(
+            e["episode"],
+            e["source_kind"],
+            frames,
+            ", ".join(e["streams"]),
+            f"{e['duration_s']:.2f} s",
+            f"{e['fps']:g}" if e["fps"] else "-",
+            _mib(e["bytes"]),
+            e["color_codec"] or "-",
+            str(e["gaps"]),
+            str(e["lost_frames"]),
+        )
+    console.print(table)
+    if info["incomplete"]:
+        console.print(f"[yellow]{len(info['incomplete'])} incomplete episode folder(s) ignored[/]; re-run ingest to finish")

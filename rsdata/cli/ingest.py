@@ -1,0 +1,77 @@
+"""``rsdata ingest SRC... --out DATASET``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+from rsdata.format.codecs import COLOR_CODECS
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "ingest",
+        help=(
+            "Convert RealSense bags (.bag/.db3), videos, WAM joint logs and RS-RGBD frame folders into a dataset.\n\n"
+            "Example: rsdata ingest recordings/*.bag videos/ --out my_dataset --workers 2"
+        ),
+    )(ingest_command)
+
+
+def ingest_command(
+    sources: list[Path] = typer.Argument(..., help="Source files or folders (folders are searched)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Dataset folder (created if missing)."),
+    workers: int = typer.Option(1, "--workers", "-j", min=1, help="Parallel workers (processes across sources, threads within one)."),
+    codec: str = typer.Option("jpeg", "--codec", help=f"Colour codec: {', '.join(COLOR_CODECS)}."),
+    quality: int = typer.Option(90, "--jpeg-quality", min=1, max=100, help="JPEG quality."),
+    kind: str = typer.Option(None, "--kind", help="Force a source kind instead of auto-detecting."),
+    profile: str = typer.Option(None, "--profile", help="Converter profile name or TOML path."),
+    force: bool = typer.Option(False, "--force", help="Re-ingest unchanged sources too."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+) -> None:
+    from rsdata.cli.app import fail, state
+    from rsdata.format.episode_writer import WriteOptions
+    from rsdata.ingest import ingest
+
+    if codec not in COLOR_CODECS:
+        fail(f"--codec must be one of {', '.join(COLOR_CODECS)}, not {codec!r}", 2)
+    options = WriteOptions(codec=codec, jpeg_quality=quality)
+    console = Console(stderr=True)
+    with Progress(
+        SpinnerColumn(),
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=as_json or not console.is_terminal,
+        transient=True,
+    ) as bar:
+        tasks: dict[str, int] = {}
+
+        def tick(episode: str, n: int) -> None:
+            if episode not in tasks:
+                tasks[episode] = bar.add_task(episode, total=None)
+            bar.advance(tasks[episode], n)
+
+        report = ingest(sources, out, options, workers, kind, profile, force, tick, debug=state["debug"])
+    if as_json:
+        typer.echo(json.dumps({"dataset": report.dataset, "results": [asdict(r) for r in report.results]}, indent=2))
+    else:
+        for r in report.results:
+            if r.status == "failed":
+                console.print(f"[red]failed[/]   {r.message}", highlight=False, soft_wrap=True)
+            elif r.status == "skipped":
+                console.print(f"[dim]skipped[/]  {r.episode}  (unchanged: {r.source})", highlight=False)
+            else:
+                console.print(f"[green]ingested[/] {r.episode}  {r.frames} frames in {r.seconds:.2f} s", highlight=False)
+            for w in r.warnings:
+                console.print(f"  [yellow]warning:[/] {w}", highlight=False, soft_wrap=True)
+    if report.failed:
+        raise typer.Exit(1)

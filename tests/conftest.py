@@ -1,0 +1,16 @@
+"""Shared test helpers: where the real third-party fixtures live, and small builders."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = ROOT.parent / "shared" / "fixtures"
+LIBREALSENSE_BAG = FIXTURES / "IntelRealSense+librealsense/unit-tests/resources/single_depth_color_640x480.bag"
+LEROBOT_BAG = FIXTURES / "huggingface+lerobot/tests/artifacts/cameras/test_rs.bag"
+
+needs_fixtures = pytest.mark.skipif(
+    not FIXTURES.is_dir(), reason="../shared/fixtures is absent: real-fixture test skipped"
+)
