@@ -115,6 +115,7 @@ class Episode:
         self.dir = dataset.path / entry.dir
         self._reader: SeekingReader | None = None
         self._handle: Any = None
+        self._streams: dict[str, pd.DataFrame] = {}
 
     def __repr__(self) -> str:
         return f"Episode({self.id!r})"
@@ -134,8 +135,10 @@ class Episode:
 
     def stream_frames(self, stream: str) -> pd.DataFrame:
         """Frame rows of one stream, indexed by ``frame_index``."""
-        rows = self.frames[self.frames["stream"] == stream]
-        return rows.set_index("frame_index", drop=False)
+        if stream not in self._streams:
+            rows = self.frames[self.frames["stream"] == stream]
+            self._streams[stream] = rows.set_index("frame_index", drop=False)
+        return self._streams[stream]
 
     @property
     def mcap_path(self) -> Path:

@@ -60,7 +60,8 @@ def main() -> None:
     """Entry point: run the app, turning rsdata errors into one-line messages."""
     debug = "--debug" in sys.argv[1:]
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
+        sys.exit(code if isinstance(code, int) else 0)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except RsdataError as exc:

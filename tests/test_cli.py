@@ -1,0 +1,71 @@
+"""The `rsdata` command as a user meets it: help, JSON, one-line errors, exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
+
+COMMANDS = ["ingest", "info", "demo"]
+
+
+def rsdata(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "rsdata", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.mark.parametrize("command", [None, *COMMANDS])
+def test_every_command_has_help(command: str | None) -> None:
+    done = rsdata(*([command] if command else []), "--help")
+    assert done.returncode == 0
+    assert "Usage" in done.stdout
+    if command:
+        assert "Example" in done.stdout or command == "demo"
+
+
+def test_ingest_then_info_json(tmp_path: Path) -> None:
+    bag = write_realsense_bag(tmp_path / "take.bag", BagSpec(frames=6, width=64, height=48, drop=(3,)))
+    done = rsdata("ingest", str(bag), "--out", str(tmp_path / "ds"), "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["results"][0]["status"] == "ingested"
+    info = json.loads(rsdata("info", str(tmp_path / "ds"), "--json").stdout)
+    ep = info["per_episode"][0]
+    assert ep["frames"] == {"color": 6, "depth": 6}
+    assert ep["gaps"] == 2 and ep["dropped_frames"] == 2
+    assert rsdata("info", str(tmp_path / "ds")).returncode == 0
+
+
+def test_a_bad_source_is_one_line_naming_the_place_and_exit_1(tmp_path: Path) -> None:
+    log = tmp_path / "arm.csv"
+    log.write_text("0.000,1,2,3,4,5,6,7\n0.002,1,2,3,4,5,6,7\n0.001,1,2,3,4,5,6,7\n")
+    done = rsdata("ingest", str(log), "--out", str(tmp_path / "ds"), "--profile", "barrett_logger_wam7")
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    failed = [line for line in done.stderr.splitlines() if line.startswith("failed")]
+    assert len(failed) == 1 and "arm.csv" in failed[0]
+
+
+def test_info_on_a_missing_dataset_is_a_clear_error(tmp_path: Path) -> None:
+    done = rsdata("info", str(tmp_path / "nope"))
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    assert "not an rsdata dataset" in done.stderr
+    debug = rsdata("--debug", "info", str(tmp_path / "nope"))
+    assert "Traceback" in debug.stderr
+
+
+def test_unknown_codec_is_a_usage_error(tmp_path: Path) -> None:
+    done = rsdata("ingest", str(tmp_path), "--out", str(tmp_path / "ds"), "--codec", "gif")
+    assert done.returncode == 2 and "--codec" in done.stderr
+
+
+def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
+    done = rsdata("demo", "--out", str(tmp_path / "demo"))
+    assert done.returncode == 0, done.stderr
+    info = json.loads(rsdata("info", str(tmp_path / "demo" / "dataset"), "--json").stdout)
+    kinds = {e["source_kind"] for e in info["per_episode"]}
+    assert kinds == {"realsense-ros1", "video", "wam_log", "frame_folder"}

@@ -1,0 +1,125 @@
+"""`rsdata ingest`: idempotent, per-source failures, crash-safe commits."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rsdata.dataset import Dataset
+from rsdata.errors import DatasetError
+from rsdata.info import dataset_info
+from rsdata.ingest import dataset_lock, ingest
+from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
+from rsdata.samples.wam_log import write_wam_json
+
+
+def mcap_digest(path: Path) -> list[tuple[str, int, int, bytes]]:
+    """Every message of an MCAP file by topic, time and sequence (chunk layout may differ)."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as handle:
+        return [(c.topic, m.log_time, m.sequence, m.data) for _s, c, m in make_reader(handle).iter_messages()]
+
+
+def small_bag(path: Path, frames: int = 8, seed: int = 0) -> Path:
+    return write_realsense_bag(path, BagSpec(frames=frames, width=64, height=48, seed=seed))
+
+
+def test_unchanged_sources_are_skipped_and_changed_ones_reingested(tmp_path: Path) -> None:
+    bag = small_bag(tmp_path / "a.bag")
+    out = tmp_path / "ds"
+    assert [r.status for r in ingest([bag], out).results] == ["ingested"]
+    assert [r.status for r in ingest([bag], out).results] == ["skipped"]
+    os.utime(bag, ns=(time.time_ns(), time.time_ns()))  # touched, same content: still skipped
+    assert [r.status for r in ingest([bag], out).results] == ["skipped"]
+    small_bag(bag, frames=5, seed=3)
+    assert [r.status for r in ingest([bag], out).results] == ["ingested"]
+    ds = Dataset(out)
+    entry = ds.manifest.get("a")
+    assert entry is not None and entry.revision == 2
+    assert sorted(p.name for p in (out / "episodes").iterdir()) == ["a.r2"]
+    assert len(ds.episode("a").stream_frames("color")) == 5
+
+
+def test_a_failing_source_is_reported_and_the_others_still_land(tmp_path: Path) -> None:
+    good = small_bag(tmp_path / "good.bag")
+    bad = tmp_path / "bad.json"
+    bad.write_text('[{"time": 2.0, "position": [0,0,0]}, {"time": 1.0, "position": [0,0,0]}]')
+    missing = tmp_path / "nothing.bag"
+    report = ingest([bad, good, missing], tmp_path / "ds")
+    status = {Path(r.source).name: r for r in report.results}
+    assert status["good.bag"].status == "ingested"
+    assert status["bad.json"].status == "failed" and "sample 1" in status["bad.json"].message
+    assert status["nothing.bag"].status == "failed"
+    assert Dataset(tmp_path / "ds").episode_ids == ["good"]
+
+
+def test_parallel_workers_give_the_same_episodes(tmp_path: Path) -> None:
+    bags = [small_bag(tmp_path / f"b{i}.bag", seed=i) for i in range(3)]
+    serial = ingest(bags, tmp_path / "s", workers=1)
+    parallel = ingest(bags, tmp_path / "p", workers=2)
+    assert not serial.failed and not parallel.failed
+    a, b = Dataset(tmp_path / "s"), Dataset(tmp_path / "p")
+    assert sorted(a.episode_ids) == sorted(b.episode_ids)
+    for ep in a.episode_ids:
+        assert a.episode(ep).entry.files["frames.parquet"].sha256 == b.episode(ep).entry.files["frames.parquet"].sha256
+
+
+def test_same_names_from_different_folders_get_distinct_episodes(tmp_path: Path) -> None:
+    one = small_bag(tmp_path / "x" / "take.bag")
+    two = small_bag(tmp_path / "y" / "take.bag", seed=1)
+    ingest([one, two], tmp_path / "ds")
+    assert Dataset(tmp_path / "ds").episode_ids == ["take", "take-2"]
+    assert [r.status for r in ingest([two, one], tmp_path / "ds").results] == ["skipped", "skipped"]
+
+
+def test_a_second_writer_is_refused(tmp_path: Path) -> None:
+    bag = small_bag(tmp_path / "a.bag")
+    ingest([bag], tmp_path / "ds")
+    with dataset_lock(tmp_path / "ds"), pytest.raises(DatasetError, match="another rsdata process"):
+        ingest([bag], tmp_path / "ds", force=True)
+
+
+def test_a_non_dataset_folder_is_not_overwritten(tmp_path: Path) -> None:
+    (tmp_path / "ds").mkdir()
+    (tmp_path / "ds" / "notes.txt").write_text("mine")
+    with pytest.raises(DatasetError, match="not an rsdata dataset"):
+        ingest([small_bag(tmp_path / "a.bag")], tmp_path / "ds")
+    assert (tmp_path / "ds" / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.slow
+def test_killing_ingest_at_any_moment_leaves_a_readable_dataset(tmp_path: Path) -> None:
+    bags = [write_realsense_bag(tmp_path / f"k{i}.bag", BagSpec(frames=25, width=320, height=240, seed=i)) for i in range(4)]
+    bags.append(write_wam_json(tmp_path / "arm.json", n=400))
+    out = tmp_path / "ds"
+    cmd = [sys.executable, "-m", "rsdata", "ingest", *map(str, bags), "--out", str(out)]
+    partial_states = 0
+    for delay in (0.5, 1.0, 1.4, 1.8, 2.2, 2.6, 3.2):
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if (out / "manifest.json").exists():
+            info = dataset_info(out)  # reads without error
+            assert info["episodes"] <= 5
+            assert Dataset(out).verify() == []
+            partial_states += 0 < info["episodes"] < 5 or bool(info["incomplete"])
+    assert partial_states > 0, "no kill landed mid-ingest: the delays need adjusting"
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    info = dataset_info(out)
+    assert info["episodes"] == 5 and info["incomplete"] == []
+    clean = ingest(bags, tmp_path / "clean")
+    assert not clean.failed
+    a, b = Dataset(out), Dataset(tmp_path / "clean")
+    assert sorted(a.episode_ids) == sorted(b.episode_ids)
+    for ep in a.episode_ids:
+        assert mcap_digest(a.episode(ep).mcap_path) == mcap_digest(b.episode(ep).mcap_path)
+        assert a.episode(ep).entry.files["frames.parquet"] == b.episode(ep).entry.files["frames.parquet"]
