@@ -174,11 +174,7 @@ def _write_one(
     tmp = layout.episodes_root(Path(dataset)) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
     try:
         row = EpisodeWriter(recording, tmp, options).write(progress=(lambda n: ticks.put((episode, n))) if ticks else None)
-        files = {}
-        for f in sorted(tmp.iterdir()):
-            with f.open("rb") as handle:
-                os.fsync(handle.fileno())
-            files[f.name] = {"bytes": f.stat().st_size, "sha256": sha256_file(f)}
+        files = folder_files(tmp)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -192,32 +188,52 @@ def _write_one(
     }
 
 
-def _commit(dataset: Path, manifest: Manifest, episode: str, path: Path, done: dict[str, Any], options: WriteOptions) -> None:
-    """Rename the finished folder into place and list it in the manifest."""
-    old = manifest.get(episode)
+def folder_files(folder: Path) -> dict[str, FileEntry]:
+    """Size and sha256 of each file of a finished episode folder, after an fsync."""
+    files = {}
+    for f in sorted(folder.iterdir()):
+        with f.open("rb") as handle:
+            os.fsync(handle.fileno())
+        files[f.name] = FileEntry(bytes=f.stat().st_size, sha256=sha256_file(f))
+    return files
+
+
+def commit_revision(dataset: Path, manifest: Manifest, tmp: Path, entry: EpisodeEntry) -> EpisodeEntry:
+    """Rename a finished folder into place as the episode's next revision and list it.
+
+    The manifest is replaced atomically after the rename; the superseded revision
+    is deleted only afterwards, so a crash at any point leaves a readable dataset.
+    """
+    old = manifest.get(entry.id)
     revision = (old.revision + 1) if old else 1
-    final = layout.episodes_root(dataset) / layout.episode_dir_name(episode, revision)
+    final = layout.episodes_root(dataset) / layout.episode_dir_name(entry.id, revision)
     if final.exists():
         shutil.rmtree(final)
-    os.replace(done["tmp"], final)
-    size, mtime = source_fingerprint(path)
-    manifest.put(
-        EpisodeEntry(
-            id=episode,
-            dir=f"{layout.EPISODES}/{final.name}",
-            revision=revision,
-            source=str(path.resolve()),
-            source_kind=done["kind"],
-            source_size=size,
-            source_mtime_ns=mtime,
-            source_sha256=done.get("sha256", ""),
-            options=options.as_dict(),
-            files={k: FileEntry(**v) for k, v in done["files"].items()},
-        )
-    )
+    os.replace(tmp, final)
+    entry = replace(entry, dir=f"{layout.EPISODES}/{final.name}", revision=revision)
+    manifest.put(entry)
     write_manifest(dataset, manifest)
-    if old is not None and old.dir != f"{layout.EPISODES}/{final.name}":
+    if old is not None and old.dir != entry.dir:
         shutil.rmtree(dataset / old.dir, ignore_errors=True)
+    return entry
+
+
+def _commit(dataset: Path, manifest: Manifest, episode: str, path: Path, done: dict[str, Any], options: WriteOptions) -> None:
+    """List a freshly ingested episode folder in the manifest."""
+    size, mtime = source_fingerprint(path)
+    entry = EpisodeEntry(
+        id=episode,
+        dir="",
+        revision=0,
+        source=str(path.resolve()),
+        source_kind=done["kind"],
+        source_size=size,
+        source_mtime_ns=mtime,
+        source_sha256=done.get("sha256", ""),
+        options=options.as_dict(),
+        files=done["files"],
+    )
+    commit_revision(dataset, manifest, Path(done["tmp"]), entry)
 
 
 def _unchanged(entry: EpisodeEntry | None, path: Path, options: WriteOptions) -> bool:

@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rsdata.dataset import Dataset
@@ -123,3 +124,39 @@ def test_killing_ingest_at_any_moment_leaves_a_readable_dataset(tmp_path: Path) 
     for ep in a.episode_ids:
         assert mcap_digest(a.episode(ep).mcap_path) == mcap_digest(b.episode(ep).mcap_path)
         assert a.episode(ep).entry.files["frames.parquet"] == b.episode(ep).entry.files["frames.parquet"]
+
+
+def test_a_wam_log_attaches_to_its_episode_and_aligns_by_time(tmp_path: Path) -> None:
+    from rsdata.attach import attach_joints
+    from rsdata.samples.realsense_bag import START_WALL_MS
+
+    bag = small_bag(tmp_path / "take.bag", frames=30)
+    log = write_wam_json(tmp_path / "take_arm.json", n=250, rate_hz=250.0, start_s=START_WALL_MS / 1000)
+    ingest([bag], tmp_path / "ds")
+    message = attach_joints(tmp_path / "ds", "take", log)
+    assert "250 joint samples" in message
+    ds = Dataset(tmp_path / "ds")
+    assert ds.manifest.get("take").revision == 2
+    assert ds.verify() == []
+    ep = ds.episode("take")
+    assert ep.info["joint_samples"] == 250
+    topics = {c for c, _t, _s, _d in mcap_digest(ep.mcap_path)}
+    assert {"/joints", "/color/image", "/depth/image"} <= topics
+    at_frames = ep.joints_at("color")
+    assert at_frames.shape == (30, 7)
+    assert not np.isnan(at_frames).any()  # the 1 s log covers the 1 s of frames
+    joints = ep.joints()
+    assert np.allclose(at_frames[0], joints.position[0], atol=0.05)
+    assert len(ep.color(0, 30)) == 30
+
+
+def test_attaching_a_relative_clock_log_shifts_it_and_says_so(tmp_path: Path) -> None:
+    from rsdata.attach import attach_joints
+    from rsdata.samples.wam_log import write_barrett_csv
+
+    ingest([small_bag(tmp_path / "take.bag", frames=10)], tmp_path / "ds")
+    csv = write_barrett_csv(tmp_path / "run.csv", n=200, joints=4)
+    assert "shifted" in attach_joints(tmp_path / "ds", "take", csv)
+    ep = Dataset(tmp_path / "ds").episode("take")
+    assert ep.joints().timestamp_ns[0] == ep.stream_frames("depth")["timestamp_ns"].iloc[0]
+    assert any("relative clock" in w for w in ep.info["warnings"])

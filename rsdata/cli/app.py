@@ -46,10 +46,11 @@ def fail(message: str, code: int = 1) -> None:
 
 
 def _register() -> None:
-    from rsdata.cli import demo, info, ingest
+    from rsdata.cli import attach, demo, info, ingest
 
     ingest.register(app)
     info.register(app)
+    attach.register(app)
     demo.register(app)
 
 

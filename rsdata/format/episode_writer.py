@@ -31,7 +31,7 @@ from rsdata import __version__
 from rsdata.errors import SourceError
 from rsdata.format import align, codecs, mcap_streams, tables
 from rsdata.format.layout import MCAP, TABLE_FILES
-from rsdata.format.records import COLOR, DEPTH, Frame, ImuSamples, Recording, StreamSpec
+from rsdata.format.records import COLOR, DEPTH, Frame, ImuSamples, JointTrajectory, Recording, StreamSpec
 
 DEFAULT_CODEC = "jpeg"
 CHUNK_SIZE = 1024 * 1024  # small chunks: random access decompresses ~1 MiB (measured: 2x faster than 4 MiB)
@@ -148,7 +148,7 @@ class EpisodeWriter:
         frames = self._frames_table()
         pq.write_table(frames, self.out_dir / TABLE_FILES["frames"])
         if self.recording.joints is not None:
-            pq.write_table(self._joints_table(), self.out_dir / TABLE_FILES["joints"])
+            pq.write_table(joints_table(self.recording.episode, self.recording.joints), self.out_dir / TABLE_FILES["joints"])
         if self.recording.imu:
             pq.write_table(self._imu_table(), self.out_dir / TABLE_FILES["imu"])
         row = self._episode_row(frames)
@@ -315,20 +315,6 @@ class EpisodeWriter:
             DEPTH: align.pair_nearest(stamps[DEPTH], stamps[COLOR], tol),
         }
 
-    def _joints_table(self) -> pa.Table:
-        j = self.recording.joints
-        assert j is not None
-        return pa.table(
-            {
-                "episode": [self.recording.episode] * len(j),
-                "timestamp_ns": j.timestamp_ns,
-                "position": list(j.position),
-                "velocity": list(j.velocity),
-                "effort": list(j.effort),
-            },
-            schema=tables.JOINTS,
-        )
-
     def _imu_table(self) -> pa.Table:
         parts = []
         for s in self.recording.imu:
@@ -391,6 +377,20 @@ class EpisodeWriter:
         meta = {"episode": rec.episode, "source_kind": rec.kind, "source": rec.source.name}
         meta.update({f"device.{k}": str(v) for k, v in rec.device.items()})
         return meta
+
+
+def joints_table(episode: str, joints: JointTrajectory) -> pa.Table:
+    """The ``joints`` table rows of one episode."""
+    return pa.table(
+        {
+            "episode": [episode] * len(joints),
+            "timestamp_ns": joints.timestamp_ns,
+            "position": list(joints.position),
+            "velocity": list(joints.velocity),
+            "effort": list(joints.effort),
+        },
+        schema=tables.JOINTS,
+    )
 
 
 class _SideStreams:

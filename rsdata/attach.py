@@ -1,0 +1,142 @@
+"""``rsdata attach``: add a WAM joint log to the episode it belongs to.
+
+The episode gets a new revision: its MCAP is rewritten with the joint samples
+merged in by time (``/joints``, ``foxglove.JointStates``), ``joints.parquet`` is
+added and the episode row updated. A log on a relative clock (libbarrett CSVs
+start at 0 s) is shifted to start with the episode, and the shift is recorded.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import uuid
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from mcap.reader import make_reader
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+
+from rsdata import __version__
+from rsdata.converters import registry
+from rsdata.dataset import Dataset
+from rsdata.errors import DatasetError, SourceError
+from rsdata.format import layout, mcap_streams, tables
+from rsdata.format.episode_writer import CHUNK_SIZE, joints_table
+from rsdata.format.layout import MCAP, TABLE_FILES
+from rsdata.format.records import JointTrajectory, Recording
+from rsdata.ingest import commit_revision, dataset_lock, folder_files, source_sha256
+
+EPOCH_2000_NS = 946_684_800 * 10**9
+
+
+def _on_episode_clock(joints: JointTrajectory, start_ns: int) -> tuple[JointTrajectory, str | None]:
+    """Shift a relative-clock log to start at the episode's start; say so."""
+    if len(joints) == 0 or joints.timestamp_ns[0] >= EPOCH_2000_NS or start_ns < EPOCH_2000_NS:
+        return joints, None
+    shift = start_ns - int(joints.timestamp_ns[0])
+    note = f"joint log is on a relative clock: shifted by {shift} ns to start with the episode"
+    return replace(joints, timestamp_ns=joints.timestamp_ns + shift), note
+
+
+def _rewrite_mcap(old: Path, new: Path, joints: JointTrajectory) -> None:
+    """Copy every record of ``old`` into ``new``, merging the joint samples in by time."""
+    with old.open("rb") as src, new.open("wb") as dst:
+        reader = make_reader(src)
+        summary = reader.get_summary()
+        if summary is None:
+            raise DatasetError("episode MCAP has no summary", old)
+        writer = McapWriter(dst, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        writer.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+        schema_ids = {
+            sid: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data) for sid, s in summary.schemas.items()
+        }
+        channel_ids = {}
+        for cid, ch in summary.channels.items():
+            if ch.topic == mcap_streams.JOINTS_TOPIC:
+                continue  # replaced by the attached log
+            channel_ids[cid] = writer.register_channel(
+                topic=ch.topic, message_encoding=ch.message_encoding, schema_id=schema_ids.get(ch.schema_id, 0),
+                metadata=dict(ch.metadata),
+            )
+        registry_ = mcap_streams.ChannelRegistry(writer)
+        joint_channel = registry_.protobuf(mcap_streams.JOINTS_TOPIC, JointStates, {"joints": ",".join(joints.names)})
+        stamps = joints.timestamp_ns
+        next_joint = 0
+
+        def write_joints_until(ns: int | None) -> None:
+            nonlocal next_joint
+            end = len(stamps) if ns is None else int(np.searchsorted(stamps, ns, side="right"))
+            for j in range(next_joint, end):
+                t = int(stamps[j])
+                msg = mcap_streams.joint_states_message(t, joints.names, joints.position[j], joints.velocity[j], joints.effort[j])
+                writer.add_message(channel_id=joint_channel, log_time=t, publish_time=t, sequence=j, data=msg.SerializeToString())
+            next_joint = max(next_joint, end)
+
+        for _schema, channel, message in reader.iter_messages(log_time_order=True):
+            if channel.id not in channel_ids:
+                continue
+            write_joints_until(message.log_time)
+            writer.add_message(
+                channel_id=channel_ids[channel.id], log_time=message.log_time, publish_time=message.publish_time,
+                sequence=message.sequence, data=message.data,
+            )
+        write_joints_until(None)
+        for meta in reader.iter_metadata():
+            writer.add_metadata(meta.name, dict(meta.metadata))
+        writer.finish()
+
+
+def attach_joints(dataset: Path, episode: str, source: Path, kind: str | None = None, profile: str | None = None) -> str:
+    """Attach the joint log ``source`` to ``episode`` of ``dataset``; return a one-line summary."""
+    recording: Recording = registry.open_recording(source, kind=kind, profile=profile)
+    if recording.joints is None or len(recording.joints) == 0:
+        raise SourceError("source holds no joint samples to attach", source)
+    with dataset_lock(dataset):
+        ds = Dataset(dataset)
+        ep = ds.episode(episode)
+        info = ep.info
+        joints, note = _on_episode_clock(recording.joints, int(info["start_ns"]))
+        frames_start, frames_end = int(info["start_ns"]), int(info["end_ns"])
+        overlap = min(frames_end, int(joints.timestamp_ns[-1])) - max(frames_start, int(joints.timestamp_ns[0]))
+        warnings = list(info["warnings"]) + list(recording.warnings) + ([note] if note else [])
+        if overlap <= 0:
+            warnings.append(f"joint log {source.name} does not overlap the episode's time span")
+        tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
+        tmp.mkdir()
+        try:
+            for name in (TABLE_FILES["frames"], TABLE_FILES["imu"]):
+                if (ep.dir / name).exists():
+                    shutil.copy2(ep.dir / name, tmp / name)
+            _rewrite_mcap(ep.mcap_path, tmp / MCAP, joints)
+            pq.write_table(joints_table(episode, joints), tmp / TABLE_FILES["joints"])
+            row = _episode_row(info, joints, warnings)
+            pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), tmp / TABLE_FILES["episode"])
+            options = dict(ep.entry.options)
+            options["attached_joints"] = {"source": str(source.resolve()), "sha256": source_sha256(source)}
+            entry = replace(ep.entry, options=options, files=folder_files(tmp))
+            ep.close()
+            commit_revision(dataset, ds.manifest, tmp, entry)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    return f"attached {len(joints)} joint samples ({', '.join(joints.names)}) to {episode}" + (f"; {note}" if note else "")
+
+
+def _episode_row(info: dict[str, Any], joints: JointTrajectory, warnings: list[str]) -> dict[str, Any]:
+    row = {k: v for k, v in info.items() if k not in ("streams", "device")}
+    row["streams_json"] = json.dumps(info["streams"])
+    row["device_json"] = json.dumps(info["device"])
+    row["joint_samples"] = len(joints)
+    row["joint_names"] = list(joints.names)
+    row["start_ns"] = min(int(info["start_ns"]), int(joints.timestamp_ns[0])) if info["start_ns"] else int(joints.timestamp_ns[0])
+    row["end_ns"] = max(int(info["end_ns"]), int(joints.timestamp_ns[-1]))
+    row["duration_s"] = (row["end_ns"] - row["start_ns"]) / 1e9
+    row["warnings"] = warnings
+    return row
