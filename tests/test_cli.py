@@ -68,4 +68,4 @@ def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     info = json.loads(rsdata("info", str(tmp_path / "demo" / "dataset"), "--json").stdout)
     kinds = {e["source_kind"] for e in info["per_episode"]}
-    assert kinds == {"realsense-ros1", "video", "wam_log", "frame_folder"}
+    assert kinds == {"realsense-ros1", "realsense-ros2", "video", "wam_log", "frame_folder"}
