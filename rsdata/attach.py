@@ -15,10 +15,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from mcap.reader import make_reader
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
@@ -28,12 +26,11 @@ from rsdata.converters import registry
 from rsdata.dataset import Dataset
 from rsdata.errors import DatasetError, SourceError
 from rsdata.format import layout, mcap_streams, tables
-from rsdata.format.episode_writer import CHUNK_SIZE, joints_table
+from rsdata.format.episode_writer import CHUNK_SIZE, SideStreams, add_joints, joints_table
 from rsdata.format.layout import MCAP, TABLE_FILES
-from rsdata.format.records import JointTrajectory, Recording
+from rsdata.format.records import EPOCH_2000_NS, JointTrajectory, Recording
 from rsdata.ingest import commit_revision, dataset_lock, folder_files, source_sha256
 
-EPOCH_2000_NS = 946_684_800 * 10**9
 
 
 def _on_episode_clock(joints: JointTrajectory, start_ns: int) -> tuple[JointTrajectory, str | None]:
@@ -65,29 +62,17 @@ def _rewrite_mcap(old: Path, new: Path, joints: JointTrajectory) -> None:
                 topic=ch.topic, message_encoding=ch.message_encoding, schema_id=schema_ids.get(ch.schema_id, 0),
                 metadata=dict(ch.metadata),
             )
-        registry_ = mcap_streams.ChannelRegistry(writer)
-        joint_channel = registry_.protobuf(mcap_streams.JOINTS_TOPIC, JointStates, {"joints": ",".join(joints.names)})
-        stamps = joints.timestamp_ns
-        next_joint = 0
-
-        def write_joints_until(ns: int | None) -> None:
-            nonlocal next_joint
-            end = len(stamps) if ns is None else int(np.searchsorted(stamps, ns, side="right"))
-            for j in range(next_joint, end):
-                t = int(stamps[j])
-                msg = mcap_streams.joint_states_message(t, joints.names, joints.position[j], joints.velocity[j], joints.effort[j])
-                writer.add_message(channel_id=joint_channel, log_time=t, publish_time=t, sequence=j, data=msg.SerializeToString())
-            next_joint = max(next_joint, end)
-
+        side = SideStreams(writer)
+        add_joints(side, mcap_streams.ChannelRegistry(writer), joints)
         for _schema, channel, message in reader.iter_messages(log_time_order=True):
             if channel.id not in channel_ids:
                 continue
-            write_joints_until(message.log_time)
+            side.write_until(message.log_time)
             writer.add_message(
                 channel_id=channel_ids[channel.id], log_time=message.log_time, publish_time=message.publish_time,
                 sequence=message.sequence, data=message.data,
             )
-        write_joints_until(None)
+        side.write_until(None)
         for meta in reader.iter_metadata():
             writer.add_metadata(meta.name, dict(meta.metadata))
         writer.finish()

@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 
 from rsdata.converters import profiles
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import ProfileError, SourceError
 from rsdata.format.records import COLOR, DEPTH, CameraIntrinsics, Frame, Recording, StreamSpec
 
@@ -245,4 +246,4 @@ def _depth(path: Path, i: int, s: _Settings, shape: tuple[int, int] | None = Non
 
 
 def _episode(name: str) -> str:
-    return re.sub(r"[^a-z0-9_-]+", "_", name.lower()).strip("_-") or "episode"
+    return sanitize_episode_id(name)

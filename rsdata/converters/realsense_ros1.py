@@ -25,11 +25,10 @@ from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from rsdata.converters import profiles
 from rsdata.errors import SourceError
 from rsdata.format.layout import sanitize_episode_id
-from rsdata.format.records import CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
+from rsdata.format.records import EPOCH_2000_NS, CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
 
 KIND = "realsense-ros1"
 BAG_MAGIC = b"#ROSBAG V2.0\n"
-EPOCH_2000_NS = 946_684_800 * 10**9
 
 _TOPIC = re.compile(
     r"^/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/(?P<type>[A-Za-z]+)_(?P<idx>\d+)/(?P<what>image/data|image/metadata|"

@@ -37,6 +37,7 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import SourceError
 from rsdata.format.records import CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
 
@@ -219,7 +220,7 @@ def _intrinsics(rs_info: dict[str, str], cam: Any | None, w: int, h: int) -> Cam
 
 
 def _episode(path: Path) -> str:
-    return re.sub(r"[^a-z0-9_-]", "_", (path.stem if path.is_file() else path.name).lower()) or "realsense"
+    return sanitize_episode_id(path.stem if path.is_file() else path.name)
 
 
 @dataclass

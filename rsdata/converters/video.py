@@ -11,7 +11,6 @@ reference), and the shortfall against the header's frame count is recorded in
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterator
 from fractions import Fraction
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import av
 import numpy as np
 
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import SourceError
 from rsdata.format.records import COLOR, Frame, Recording, StreamSpec
 
@@ -34,7 +34,7 @@ def detect(path: Path) -> bool:
 
 
 def _episode_name(path: Path) -> str:
-    return re.sub(r"[^a-z0-9_-]", "_", path.stem.lower()) or "video"
+    return sanitize_episode_id(path.stem)
 
 
 def _open(path: Path) -> av.container.InputContainer:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from rsdata.converters import profiles
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import ProfileError, SourceError
 from rsdata.format.records import JointTrajectory, Recording
 
@@ -339,5 +340,4 @@ def _is_number(text: str) -> bool:
 
 def _episode(path: Path) -> str:
     """Episode name from the file stem: lowercase ``[a-z0-9_-]``."""
-    name = re.sub(r"[^a-z0-9_-]+", "_", path.stem.lower()).strip("_")
-    return name or "episode"
+    return sanitize_episode_id(path.stem)

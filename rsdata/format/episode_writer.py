@@ -176,7 +176,7 @@ class EpisodeWriter:
         writer: McapWriter,
         channels: mcap_streams.ChannelRegistry,
         progress: Callable[[int], None] | None,
-        side: _SideStreams,
+        side: SideStreams,
     ) -> None:
         self._register_streams(channels)
         pending: deque[tuple[str, int, Any]] = deque()
@@ -256,23 +256,15 @@ class EpisodeWriter:
 
     # -- other rates ----------------------------------------------------------------------------
 
-    def _side_streams(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry) -> _SideStreams:
+    def _side_streams(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry) -> SideStreams:
         """Joint and IMU samples, written interleaved with the frames in time order.
 
         Interleaving keeps every MCAP chunk short in time, so random access to a frame
         never has to decompress a chunk that spans the whole episode.
         """
-        side = _SideStreams(writer)
-        joints = self.recording.joints
-        if joints is not None and len(joints):
-            channel = channels.protobuf(mcap_streams.JOINTS_TOPIC, JointStates, {"joints": ",".join(joints.names)})
-
-            def joint_payload(i: int) -> bytes:
-                return mcap_streams.joint_states_message(
-                    int(joints.timestamp_ns[i]), joints.names, joints.position[i], joints.velocity[i], joints.effort[i]
-                ).SerializeToString()
-
-            side.add(channel, joints.timestamp_ns, joint_payload)
+        side = SideStreams(writer)
+        if self.recording.joints is not None and len(self.recording.joints):
+            add_joints(side, channels, self.recording.joints)
         for samples in self.recording.imu:
             channel = channels.json(mcap_streams.imu_topic(samples.sensor), mcap_streams.IMU_JSON_SCHEMA)
 
@@ -379,6 +371,18 @@ class EpisodeWriter:
         return meta
 
 
+def add_joints(side: SideStreams, channels: mcap_streams.ChannelRegistry, joints: JointTrajectory) -> None:
+    """Register ``/joints`` and queue the samples as ``foxglove.JointStates`` messages."""
+    channel = channels.protobuf(mcap_streams.JOINTS_TOPIC, JointStates, {"joints": ",".join(joints.names)})
+
+    def payload(i: int) -> bytes:
+        return mcap_streams.joint_states_message(
+            int(joints.timestamp_ns[i]), joints.names, joints.position[i], joints.velocity[i], joints.effort[i]
+        ).SerializeToString()
+
+    side.add(channel, joints.timestamp_ns, payload)
+
+
 def joints_table(episode: str, joints: JointTrajectory) -> pa.Table:
     """The ``joints`` table rows of one episode."""
     return pa.table(
@@ -393,7 +397,7 @@ def joints_table(episode: str, joints: JointTrajectory) -> pa.Table:
     )
 
 
-class _SideStreams:
+class SideStreams:
     """Samples of other rates, merged into the MCAP by timestamp as frames arrive."""
 
     def __init__(self, writer: McapWriter) -> None:

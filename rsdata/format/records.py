@@ -16,6 +16,8 @@ import numpy as np
 
 COLOR = "color"
 DEPTH = "depth"
+# Stamps at or after 2000-01-01 are Unix-epoch times; smaller ones are relative clocks.
+EPOCH_2000_NS = 946_684_800 * 10**9
 
 
 @dataclass(frozen=True)
