@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.table import Table
+from rich.table import Column, Table
 
 
 def register(app: typer.Typer) -> None:
@@ -38,16 +38,15 @@ def info_command(
         f"{info['gaps']} gaps ({info['dropped_frames']} dropped frames)",
         highlight=False,
     )
-    table = Table("episode", "kind", "frames", "streams", "duration", "fps", "size", "codec", "gaps", "lost")
+    table = Table(Column("episode", overflow="fold"), "kind", "frames", "duration", "fps", "size", "codec", "gaps", "lost")
     for e in info["per_episode"]:
-        frames = ", ".join(f"{k} {v}" for k, v in e["frames"].items()) or "-"
-        if e["joint_samples"]:
-            frames += f"{', ' if e['frames'] else ''}joints {e['joint_samples']}"
+        counts = [f"{k} {v}" for k, v in e["frames"].items()]
+        counts += [f"joints {e['joint_samples']}"] if e["joint_samples"] else []
+        counts += [f"imu {e['imu_samples']}"] if e["imu_samples"] else []
         table.add_row(
             e["episode"],
             e["source_kind"],
-            frames,
-            ", ".join(e["streams"]),
+            "\n".join(counts) or "-",
             f"{e['duration_s']:.2f} s",
             f"{e['fps']:g}" if e["fps"] else "-",
             _mib(e["bytes"]),
