@@ -22,15 +22,17 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from rsdata import __version__
+from rsdata.commit import commit_revision, dataset_lock, folder_files
 from rsdata.converters import registry
-from rsdata.dataset import Dataset
+from rsdata.dataset import Dataset, Episode
 from rsdata.errors import DatasetError, SourceError
 from rsdata.format import layout, mcap_streams, tables
 from rsdata.format.episode_writer import CHUNK_SIZE, SideStreams, add_joints, joints_table
 from rsdata.format.layout import MCAP, TABLE_FILES
+from rsdata.format.manifest import source_sha256
 from rsdata.format.records import EPOCH_2000_NS, JointTrajectory, Recording
-from rsdata.ingest import commit_revision, dataset_lock, folder_files, source_sha256
 
+ATTACHED = "attached_joints"  # manifest option recording the attached log
 
 
 def _on_episode_clock(joints: JointTrajectory, start_ns: int) -> tuple[JointTrajectory, str | None]:
@@ -62,8 +64,9 @@ def _rewrite_mcap(old: Path, new: Path, joints: JointTrajectory) -> None:
                 topic=ch.topic, message_encoding=ch.message_encoding, schema_id=schema_ids.get(ch.schema_id, 0),
                 metadata=dict(ch.metadata),
             )
+        channels = mcap_streams.ChannelRegistry(writer, {s.name: schema_ids[sid] for sid, s in summary.schemas.items()})
         side = SideStreams(writer)
-        add_joints(side, mcap_streams.ChannelRegistry(writer), joints)
+        add_joints(side, channels, joints)
         for _schema, channel, message in reader.iter_messages(log_time_order=True):
             if channel.id not in channel_ids:
                 continue
@@ -81,47 +84,78 @@ def _rewrite_mcap(old: Path, new: Path, joints: JointTrajectory) -> None:
 def attach_joints(dataset: Path, episode: str, source: Path, kind: str | None = None, profile: str | None = None) -> str:
     """Attach the joint log ``source`` to ``episode`` of ``dataset``; return a one-line summary."""
     recording: Recording = registry.open_recording(source, kind=kind, profile=profile)
+    Dataset(dataset).episode(episode)  # a missing dataset or episode is reported before locking
+    with dataset_lock(dataset):
+        return attach_locked(dataset, episode, source, recording)
+
+
+def attach_locked(dataset: Path, episode: str, source: Path, recording: Recording) -> str:
+    """Attach an opened joint log; the caller holds the dataset's write lock."""
     if recording.joints is None or len(recording.joints) == 0:
         raise SourceError("source holds no joint samples to attach", source)
-    with dataset_lock(dataset):
-        ds = Dataset(dataset)
-        ep = ds.episode(episode)
-        info = ep.info
-        joints, note = _on_episode_clock(recording.joints, int(info["start_ns"]))
-        frames_start, frames_end = int(info["start_ns"]), int(info["end_ns"])
-        overlap = min(frames_end, int(joints.timestamp_ns[-1])) - max(frames_start, int(joints.timestamp_ns[0]))
-        warnings = list(info["warnings"]) + list(recording.warnings) + ([note] if note else [])
-        if overlap <= 0:
-            warnings.append(f"joint log {source.name} does not overlap the episode's time span")
-        tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
-        tmp.mkdir()
-        try:
-            for name in (TABLE_FILES["frames"], TABLE_FILES["imu"]):
-                if (ep.dir / name).exists():
-                    shutil.copy2(ep.dir / name, tmp / name)
-            _rewrite_mcap(ep.mcap_path, tmp / MCAP, joints)
-            pq.write_table(joints_table(episode, joints), tmp / TABLE_FILES["joints"])
-            row = _episode_row(info, joints, warnings)
-            pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), tmp / TABLE_FILES["episode"])
-            options = dict(ep.entry.options)
-            options["attached_joints"] = {"source": str(source.resolve()), "sha256": source_sha256(source)}
-            entry = replace(ep.entry, options=options, files=folder_files(tmp))
-            ep.close()
-            commit_revision(dataset, ds.manifest, tmp, entry)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-    return f"attached {len(joints)} joint samples ({', '.join(joints.names)}) to {episode}" + (f"; {note}" if note else "")
+    ds = Dataset(dataset)
+    ep = ds.episode(episode)
+    info = ep.info
+    start, end = _sensor_span(ep)
+    joints, note = _on_episode_clock(recording.joints, start)
+    if min(end, int(joints.timestamp_ns[-1])) < max(start, int(joints.timestamp_ns[0])):
+        raise SourceError(
+            f"joint log spans {_utc(int(joints.timestamp_ns[0]))} to {_utc(int(joints.timestamp_ns[-1]))}, "
+            f"episode {episode} spans {_utc(start)} to {_utc(end)}: no overlap, so it is not this episode's log",
+            source,
+        )
+    warnings = [w for w in info["warnings"] if "joint log" not in w] + list(recording.warnings) + ([note] if note else [])
+    tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
+    tmp.mkdir()
+    try:
+        for name in (TABLE_FILES["frames"], TABLE_FILES["imu"]):
+            if (ep.dir / name).exists():
+                shutil.copy2(ep.dir / name, tmp / name)
+        _rewrite_mcap(ep.mcap_path, tmp / MCAP, joints)
+        pq.write_table(joints_table(episode, joints), tmp / TABLE_FILES["joints"])
+        row = _episode_row(info, joints, warnings, start, end)
+        pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), tmp / TABLE_FILES["episode"])
+        options = dict(ep.entry.options)
+        options[ATTACHED] = {"source": str(source.resolve()), "sha256": source_sha256(source)}
+        entry = replace(ep.entry, options=options, files=folder_files(tmp))
+        ep.close()
+        commit_revision(dataset, ds.manifest, tmp, entry)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    notes = list(recording.warnings) + ([note] if note else [])
+    return f"attached {len(joints)} joint samples ({', '.join(joints.names)}) to {episode}" + "".join(f"; {n}" for n in notes)
 
 
-def _episode_row(info: dict[str, Any], joints: JointTrajectory, warnings: list[str]) -> dict[str, Any]:
+def _sensor_span(ep: Episode) -> tuple[int, int]:
+    """First and last time of the episode's camera frames and IMU samples (not of an older arm log)."""
+    times = ep.frames["timestamp_ns"].dropna().astype("int64").tolist()
+    imu = ep.dir / TABLE_FILES["imu"]
+    if imu.exists():
+        times += pq.read_table(imu, columns=["timestamp_ns"]).column("timestamp_ns").to_pylist()
+    if not times:
+        raise DatasetError("episode has no camera frames or IMU samples to attach a joint log to", ep.dir)
+    return min(times), max(times)
+
+
+def _utc(ns: int) -> str:
+    from datetime import UTC, datetime
+
+    if ns < EPOCH_2000_NS:
+        return f"{ns / 1e9:.3f} s"
+    return datetime.fromtimestamp(ns / 1e9, UTC).isoformat(timespec="milliseconds")
+
+
+def _episode_row(
+    info: dict[str, Any], joints: JointTrajectory, warnings: list[str], start: int, end: int
+) -> dict[str, Any]:
     row = {k: v for k, v in info.items() if k not in ("streams", "device")}
     row["streams_json"] = json.dumps(info["streams"])
     row["device_json"] = json.dumps(info["device"])
     row["joint_samples"] = len(joints)
     row["joint_names"] = list(joints.names)
-    row["start_ns"] = min(int(info["start_ns"]), int(joints.timestamp_ns[0])) if info["start_ns"] else int(joints.timestamp_ns[0])
-    row["end_ns"] = max(int(info["end_ns"]), int(joints.timestamp_ns[-1]))
+    row["start_ns"] = min(start, int(joints.timestamp_ns[0]))
+    row["end_ns"] = max(end, int(joints.timestamp_ns[-1]))
     row["duration_s"] = (row["end_ns"] - row["start_ns"]) / 1e9
     row["warnings"] = warnings
     return row

@@ -51,6 +51,8 @@ class Dataset:
         """One episode by id or position."""
         entries = self.manifest.episodes
         if isinstance(episode, int):
+            if not -len(entries) <= episode < len(entries):
+                raise DatasetError(f"no episode at position {episode} (the dataset has {len(entries)})", self.path)
             return Episode(self, entries[episode])
         entry = self.manifest.get(episode)
         if entry is None:
@@ -73,17 +75,17 @@ class Dataset:
     @property
     def episodes(self) -> pd.DataFrame:
         """The ``episodes`` table: one row per episode."""
-        return self.table("episode").to_pandas()
+        return to_pandas(self.table("episode"))
 
     @property
     def frames(self) -> pd.DataFrame:
         """The ``frames`` table: one row per camera frame of every stream."""
-        return self.table("frames").to_pandas()
+        return to_pandas(self.table("frames"))
 
     @property
     def joints(self) -> pd.DataFrame:
         """The ``joints`` table: arm joint samples at their own rate."""
-        return self.table("joints").to_pandas()
+        return to_pandas(self.table("joints"))
 
     def verify(self) -> list[str]:
         """Check every listed file's size and sha256; return one line per problem."""
@@ -96,6 +98,14 @@ class Dataset:
                 elif f.stat().st_size != meta.bytes or sha256_file(f) != meta.sha256:
                     problems.append(f"{f}: content does not match the manifest's sha256")
         return problems
+
+
+_NULLABLE_INTS = {pa.int64(): pd.Int64Dtype(), pa.int32(): pd.Int32Dtype()}
+
+
+def to_pandas(table: pa.Table) -> pd.DataFrame:
+    """A table as pandas with nullable integers, so nanosecond times never pass through float64."""
+    return table.to_pandas(types_mapper=_NULLABLE_INTS.get)
 
 
 def _read_parquet(path: Path, schema: pa.Schema) -> pa.Table:
@@ -131,7 +141,7 @@ class Episode:
     @cached_property
     def frames(self) -> pd.DataFrame:
         """This episode's rows of the ``frames`` table."""
-        return _read_parquet(self.dir / TABLE_FILES["frames"], tables.FRAMES).to_pandas()
+        return to_pandas(_read_parquet(self.dir / TABLE_FILES["frames"], tables.FRAMES))
 
     def stream_frames(self, stream: str) -> pd.DataFrame:
         """Frame rows of one stream, indexed by ``frame_index``."""
@@ -179,9 +189,19 @@ class Episode:
         except McapError as exc:
             raise DatasetError(f"MCAP does not read: {exc}", self.mcap_path) from None
 
+    def _check_range(self, stream: str, kind: str, start: int, stop: int) -> None:
+        spec = next((s for s in self.info["streams"] if s["name"] == stream), None)
+        if spec is None or spec["kind"] != kind:
+            have = ", ".join(f"{s['name']} ({s['kind']})" for s in self.info["streams"]) or "none"
+            raise DatasetError(f"episode {self.id} has no {kind} stream {stream!r} (streams: {have})", self.dir)
+        n = len(self.stream_frames(stream))
+        if not 0 <= start < stop <= n:
+            raise DatasetError(f"{stream} frames {start}..{stop - 1} out of range (0..{n - 1})", self.dir)
+
     def color(self, start: int, stop: int | None = None, stream: str = COLOR) -> np.ndarray:
         """Colour frames ``start..stop-1`` (one frame if ``stop`` is None) as ``(n, H, W, 3)`` RGB."""
         stop = start + 1 if stop is None else stop
+        self._check_range(stream, "color", start, stop)
         codec = self.info["color_codec"]
         if codec == "h264":
             rows = self.stream_frames(stream)
@@ -199,6 +219,7 @@ class Episode:
     def depth(self, start: int, stop: int | None = None, stream: str = DEPTH) -> np.ndarray:
         """Depth frames ``start..stop-1`` as ``(n, H, W)`` uint16 device units (× depth_scale = metres)."""
         stop = start + 1 if stop is None else stop
+        self._check_range(stream, "depth", start, stop)
         return np.stack([mcap_streams.decode_raw_image(data) for _i, data in self._messages(stream, start, stop - 1)])
 
     def joints(self) -> JointTrajectory | None:

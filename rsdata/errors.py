@@ -44,5 +44,5 @@ class DatasetError(RsdataError):
     """A dataset folder is missing, damaged, or of an unsupported format version."""
 
 
-class IngestError(RsdataError):
-    """One or more sources failed to ingest (the others still landed)."""
+class OntologyError(RsdataError):
+    """An ontology file cannot be read, parsed, or its owl:imports resolved offline."""

@@ -9,10 +9,6 @@ from rsdata.dataset import Dataset
 from rsdata.format import layout
 
 
-def _size(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) if path.exists() else 0
-
-
 def dataset_info(path: Path) -> dict[str, Any]:
     """Episodes, frames per stream, streams, duration, size on disk and gaps of a dataset."""
     ds = Dataset(path)
@@ -56,7 +52,7 @@ def dataset_info(path: Path) -> dict[str, Any]:
         "episodes": len(episodes),
         "frames": int(len(frames)),
         "duration_s": round(sum(e["duration_s"] for e in episodes), 3),
-        "bytes": _size(path),
+        "bytes": sum(e["bytes"] for e in episodes),
         "gaps": sum(e["gaps"] for e in episodes),
         "dropped_frames": sum(e["dropped_frames"] for e in episodes),
         "incomplete": incomplete,

@@ -9,24 +9,29 @@ others still land.
 
 from __future__ import annotations
 
-import fcntl
-import os
 import shutil
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from rsdata.commit import (
+    collect_garbage,
+    commit_revision,
+    dataset_lock,
+    folder_files,
+    open_or_create,
+    prepare_folder,
+)
 from rsdata.converters import registry
-from rsdata.errors import DatasetError, RsdataError
+from rsdata.errors import RsdataError
 from rsdata.format import layout
 from rsdata.format.episode_writer import EpisodeWriter, WriteOptions
-from rsdata.format.manifest import EpisodeEntry, FileEntry, Manifest, read_manifest, sha256_file, write_manifest
+from rsdata.format.manifest import EpisodeEntry, Manifest, read_manifest, source_fingerprint, source_sha256
 
 Progress = Callable[[str, int], None]  # (episode, frames just written)
 
@@ -40,6 +45,7 @@ class SourceResult:
     status: str  # "ingested" | "skipped" | "failed"
     message: str = ""
     frames: int = 0
+    samples: int = 0  # joint and IMU samples
     seconds: float = 0.0
     warnings: tuple[str, ...] = ()
 
@@ -79,7 +85,10 @@ def expand_sources(paths: Sequence[Path]) -> list[Path]:
             out.extend(found or [path])
         else:
             out.append(path)
-    return out
+    unique: dict[Path, Path] = {}
+    for path in out:  # the same source named twice (or found twice) is one episode
+        unique.setdefault(path.resolve(), path)
+    return list(unique.values())
 
 
 def _recognised(path: Path) -> bool:
@@ -88,66 +97,6 @@ def _recognised(path: Path) -> bool:
         return True
     except RsdataError:
         return False
-
-
-def source_fingerprint(path: Path) -> tuple[int, int]:
-    """(size, mtime_ns) of a file, or summed sizes and latest mtime of a folder's files."""
-    if path.is_file():
-        st = path.stat()
-        return st.st_size, st.st_mtime_ns
-    files = [p.stat() for p in path.rglob("*") if p.is_file()]
-    return sum(s.st_size for s in files), max((s.st_mtime_ns for s in files), default=0)
-
-
-def source_sha256(path: Path) -> str:
-    """Content hash of a source file, or of a folder's file names and contents."""
-    if path.is_file():
-        return sha256_file(path)
-    import hashlib
-
-    digest = hashlib.sha256()
-    for p in sorted(q for q in path.rglob("*") if q.is_file()):
-        digest.update(str(p.relative_to(path)).encode() + b"\0" + sha256_file(p).encode())
-    return digest.hexdigest()
-
-
-@contextmanager
-def dataset_lock(dataset: Path) -> Iterator[None]:
-    """Hold the dataset's write lock; a second writer gets a clear error."""
-    handle = (dataset / layout.LOCK).open("a")
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        handle.close()
-        raise DatasetError("another rsdata process is writing this dataset", dataset) from None
-    try:
-        yield
-    finally:
-        fcntl.flock(handle, fcntl.LOCK_UN)
-        handle.close()
-
-
-def open_or_create(dataset: Path) -> Manifest:
-    """The dataset's manifest; a new empty dataset is created in an empty or missing folder."""
-    if (dataset / layout.MANIFEST).exists():
-        return read_manifest(dataset)
-    if dataset.exists() and any(p.name != layout.LOCK for p in dataset.iterdir()):
-        raise DatasetError("folder exists, is not empty and is not an rsdata dataset", dataset)
-    dataset.mkdir(parents=True, exist_ok=True)
-    manifest = Manifest()
-    layout.episodes_root(dataset).mkdir(exist_ok=True)
-    write_manifest(dataset, manifest)
-    return manifest
-
-
-def collect_garbage(dataset: Path, manifest: Manifest) -> None:
-    """Remove temporary folders and episode revisions the manifest no longer lists."""
-    root = layout.episodes_root(dataset)
-    keep = {e.dir for e in manifest.episodes}
-    for child in root.iterdir() if root.exists() else ():
-        rel = f"{layout.EPISODES}/{child.name}"
-        if child.is_dir() and rel not in keep and (child.name.startswith(layout.TMP_PREFIX) or ".r" in child.name):
-            shutil.rmtree(child, ignore_errors=True)
 
 
 def _episode_id(path: Path, manifest: Manifest, taken: set[str]) -> str:
@@ -169,6 +118,7 @@ def _write_one(
     """Worker: convert one source into a temporary episode folder; return its details."""
     path = Path(source)
     started = time.perf_counter()
+    digest = source_sha256(path)  # in the worker, so hashing overlaps across sources
     recording = registry.open_recording(path, kind=kind, profile=profile)
     recording.episode = episode
     tmp = layout.episodes_root(Path(dataset)) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
@@ -183,39 +133,11 @@ def _write_one(
         "files": files,
         "frames": int(row["color_frames"] + row["depth_frames"]),
         "kind": recording.kind,
+        "sha256": digest,
+        "samples": int(row["joint_samples"] + row["imu_samples"]),
         "warnings": list(recording.warnings),
         "seconds": time.perf_counter() - started,
     }
-
-
-def folder_files(folder: Path) -> dict[str, FileEntry]:
-    """Size and sha256 of each file of a finished episode folder, after an fsync."""
-    files = {}
-    for f in sorted(folder.iterdir()):
-        with f.open("rb") as handle:
-            os.fsync(handle.fileno())
-        files[f.name] = FileEntry(bytes=f.stat().st_size, sha256=sha256_file(f))
-    return files
-
-
-def commit_revision(dataset: Path, manifest: Manifest, tmp: Path, entry: EpisodeEntry) -> EpisodeEntry:
-    """Rename a finished folder into place as the episode's next revision and list it.
-
-    The manifest is replaced atomically after the rename; the superseded revision
-    is deleted only afterwards, so a crash at any point leaves a readable dataset.
-    """
-    old = manifest.get(entry.id)
-    revision = (old.revision + 1) if old else 1
-    final = layout.episodes_root(dataset) / layout.episode_dir_name(entry.id, revision)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    entry = replace(entry, dir=f"{layout.EPISODES}/{final.name}", revision=revision)
-    manifest.put(entry)
-    write_manifest(dataset, manifest)
-    if old is not None and old.dir != entry.dir:
-        shutil.rmtree(dataset / old.dir, ignore_errors=True)
-    return entry
 
 
 def _commit(dataset: Path, manifest: Manifest, episode: str, path: Path, done: dict[str, Any], options: WriteOptions) -> None:
@@ -229,15 +151,27 @@ def _commit(dataset: Path, manifest: Manifest, episode: str, path: Path, done: d
         source_kind=done["kind"],
         source_size=size,
         source_mtime_ns=mtime,
-        source_sha256=done.get("sha256", ""),
+        source_sha256=done["sha256"],
         options=options.as_dict(),
         files=done["files"],
     )
     commit_revision(dataset, manifest, Path(done["tmp"]), entry)
 
 
+def _reattach(dataset: Path, episode: str, log: str) -> str:
+    """Attach again the joint log a re-ingested episode had (the lock is held)."""
+    from rsdata.attach import attach_locked
+
+    try:
+        recording = registry.open_recording(Path(log), kind="wam_log")
+        return "re-" + attach_locked(dataset, episode, Path(log), recording)
+    except RsdataError as exc:
+        return f"the joint log attached before could not be attached again: {exc}"
+
+
 def _unchanged(entry: EpisodeEntry | None, path: Path, options: WriteOptions) -> bool:
-    if entry is None or entry.options != options.as_dict():
+    wanted = options.as_dict()
+    if entry is None or {k: entry.options.get(k) for k in wanted} != wanted:
         return False
     if (entry.source_size, entry.source_mtime_ns) == source_fingerprint(path):
         return True
@@ -259,9 +193,9 @@ def ingest(
     options = replace(options or WriteOptions(), workers=max(1, workers))
     out = Path(out)
     report = IngestReport(dataset=str(out))
-    manifest = open_or_create(out)
+    prepare_folder(out)
     with dataset_lock(out):
-        manifest = read_manifest(out)
+        manifest = open_or_create(out)
         collect_garbage(out, manifest)
         jobs: list[tuple[Path, str]] = []
         taken: set[str] = set()
@@ -280,11 +214,22 @@ def ingest(
                 message = str(outcome) if isinstance(outcome, RsdataError) else f"{path}: {type(outcome).__name__}: {outcome}"
                 report.results.append(SourceResult(str(path), episode, "failed", message))
                 continue
-            outcome["sha256"] = source_sha256(path)
+            previous = manifest.get(episode)
             _commit(out, manifest, episode, path, outcome, options)
+            warnings = list(outcome["warnings"])
+            if previous is not None and "attached_joints" in previous.options:
+                warnings.append(_reattach(out, episode, previous.options["attached_joints"]["source"]))
+                manifest = read_manifest(out)
+            outcome["warnings"] = warnings
             report.results.append(
                 SourceResult(
-                    str(path), episode, "ingested", "", outcome["frames"], outcome["seconds"], tuple(outcome["warnings"])
+                    str(path),
+                    episode,
+                    "ingested",
+                    frames=outcome["frames"],
+                    samples=outcome["samples"],
+                    seconds=outcome["seconds"],
+                    warnings=tuple(outcome["warnings"]),
                 )
             )
     return report

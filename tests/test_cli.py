@@ -67,5 +67,27 @@ def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
     done = rsdata("demo", "--out", str(tmp_path / "demo"))
     assert done.returncode == 0, done.stderr
     info = json.loads(rsdata("info", str(tmp_path / "demo" / "dataset"), "--json").stdout)
-    kinds = {e["source_kind"] for e in info["per_episode"]}
-    assert kinds == {"realsense-ros1", "realsense-ros2", "video", "wam_log", "frame_folder"}
+    kinds = {e["source_kind"]: e for e in info["per_episode"]}
+    assert set(kinds) == {"realsense-ros1", "realsense-ros2", "video", "frame_folder"}
+    assert kinds["realsense-ros1"]["joint_samples"] > 0  # the WAM log was attached to the bag's episode
+    again = rsdata("demo", "--out", str(tmp_path / "demo"))
+    assert again.returncode == 0 and again.stdout.count("skipped") == 4
+
+
+@pytest.mark.parametrize(
+    "args",
+    [[], ["ingest"], ["ingest", "x.bag"], ["ingest", "x.bag", "--out", "d", "--workers", "0"], ["info"]],
+)
+def test_usage_errors_exit_2_without_a_traceback(tmp_path: Path, args: list[str]) -> None:
+    done = rsdata(*args, cwd=tmp_path)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert "Usage" in done.stderr + done.stdout
+
+
+def test_an_out_path_that_is_a_file_is_a_clear_error(tmp_path: Path) -> None:
+    bag = write_realsense_bag(tmp_path / "take.bag", BagSpec(frames=2, width=32, height=24))
+    (tmp_path / "afile").write_text("x")
+    done = rsdata("ingest", str(bag), "--out", str(tmp_path / "afile"))
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr and "not a folder" in done.stderr

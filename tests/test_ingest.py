@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import signal
 import subprocess
 import sys
@@ -15,7 +16,8 @@ import pytest
 from rsdata.dataset import Dataset
 from rsdata.errors import DatasetError
 from rsdata.info import dataset_info
-from rsdata.ingest import dataset_lock, ingest
+from rsdata.commit import dataset_lock
+from rsdata.ingest import ingest
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 from rsdata.samples.wam_log import write_wam_json
 
@@ -95,6 +97,17 @@ def test_a_non_dataset_folder_is_not_overwritten(tmp_path: Path) -> None:
     assert (tmp_path / "ds" / "notes.txt").read_text() == "mine"
 
 
+def wait_for_episode_being_written(dataset: Path, proc: subprocess.Popen[bytes], timeout: float = 60.0) -> bool:
+    """Block until an episode's temporary folder exists (True) or the process ends (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None:
+        root = dataset / "episodes"
+        if root.is_dir() and any(p.name.startswith(".tmp-") for p in root.iterdir()):
+            return True
+        time.sleep(0.01)
+    return False
+
+
 @pytest.mark.slow
 def test_killing_ingest_at_any_moment_leaves_a_readable_dataset(tmp_path: Path) -> None:
     bags = [write_realsense_bag(tmp_path / f"k{i}.bag", BagSpec(frames=25, width=320, height=240, seed=i)) for i in range(4)]
@@ -102,17 +115,20 @@ def test_killing_ingest_at_any_moment_leaves_a_readable_dataset(tmp_path: Path) 
     out = tmp_path / "ds"
     cmd = [sys.executable, "-m", "rsdata", "ingest", *map(str, bags), "--out", str(out)]
     partial_states = 0
-    for delay in (0.5, 1.0, 1.4, 1.8, 2.2, 2.6, 3.2):
+    rng = random.Random(0)
+    for _trial in range(6):
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(delay)
+        writing = wait_for_episode_being_written(out, proc)
+        time.sleep(rng.uniform(0.0, 0.2))  # somewhere inside writing or committing an episode
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        if (out / "manifest.json").exists():
-            info = dataset_info(out)  # reads without error
-            assert info["episodes"] <= 5
-            assert Dataset(out).verify() == []
-            partial_states += 0 < info["episodes"] < 5 or bool(info["incomplete"])
-    assert partial_states > 0, "no kill landed mid-ingest: the delays need adjusting"
+        partial_states += writing
+        info = dataset_info(out)  # reads without error
+        assert info["episodes"] <= 5
+        assert Dataset(out).verify() == []
+        if info["episodes"] == 5:
+            break
+    assert partial_states > 0, "no kill landed while an episode was being written"
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     info = dataset_info(out)
@@ -160,3 +176,52 @@ def test_attaching_a_relative_clock_log_shifts_it_and_says_so(tmp_path: Path) ->
     ep = Dataset(tmp_path / "ds").episode("take")
     assert ep.joints().timestamp_ns[0] == ep.stream_frames("depth")["timestamp_ns"].iloc[0]
     assert any("relative clock" in w for w in ep.info["warnings"])
+
+
+def test_a_damaged_file_in_a_folder_does_not_stop_the_others(tmp_path: Path) -> None:
+    folder = tmp_path / "takes"
+    good = small_bag(folder / "good.bag")
+    bad = small_bag(folder / "flipped.bag", seed=1)
+    data = bytearray(bad.read_bytes())
+    for i in range(200, len(data), 997):
+        data[i] ^= 0xFF
+    bad.write_bytes(bytes(data))
+    report = ingest([folder], tmp_path / "ds")
+    status = {Path(r.source).name: r for r in report.results}
+    assert status[good.name].status == "ingested"
+    assert status["flipped.bag"].status == "failed"
+    assert "flipped.bag" in status["flipped.bag"].message
+
+
+def test_the_same_source_named_twice_is_one_episode(tmp_path: Path) -> None:
+    bag = small_bag(tmp_path / "take.bag")
+    report = ingest([bag, bag, tmp_path], tmp_path / "ds")
+    assert [r.status for r in report.results] == ["ingested"]
+    assert Dataset(tmp_path / "ds").episode_ids == ["take"]
+
+
+def test_a_reingested_episode_keeps_its_attached_log(tmp_path: Path) -> None:
+    from rsdata.attach import attach_joints
+    from rsdata.samples.realsense_bag import START_WALL_MS
+
+    bag = small_bag(tmp_path / "take.bag", frames=30)
+    log = write_wam_json(tmp_path / "arm.json", n=100, start_s=START_WALL_MS / 1000)
+    ingest([bag], tmp_path / "ds")
+    attach_joints(tmp_path / "ds", "take", log)
+    assert [r.status for r in ingest([bag], tmp_path / "ds").results] == ["skipped"]
+    small_bag(bag, frames=20, seed=5)
+    report = ingest([bag], tmp_path / "ds")
+    assert report.results[0].status == "ingested"
+    assert any(w.startswith("re-attached 100 joint samples") for w in report.results[0].warnings)
+    assert Dataset(tmp_path / "ds").episode("take").info["joint_samples"] == 100
+
+
+def test_a_log_from_another_time_is_refused(tmp_path: Path) -> None:
+    from rsdata.attach import attach_joints
+    from rsdata.errors import SourceError
+
+    ingest([small_bag(tmp_path / "take.bag")], tmp_path / "ds")
+    log = write_wam_json(tmp_path / "other_day.json", n=50, start_s=1_600_000_000.0)
+    with pytest.raises(SourceError, match="no overlap"):
+        attach_joints(tmp_path / "ds", "take", log)
+    assert Dataset(tmp_path / "ds").manifest.get("take").revision == 1

@@ -61,11 +61,8 @@ def main() -> None:
     """Entry point: run the app, turning rsdata errors into one-line messages."""
     debug = "--debug" in sys.argv[1:]
     try:
-        code = app(standalone_mode=False)
-        sys.exit(code if isinstance(code, int) else 0)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except RsdataError as exc:
+        app()  # standalone: usage errors print click's message and exit 2
+    except (RsdataError, OSError) as exc:
         if debug:
             raise
         err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
@@ -73,12 +70,3 @@ def main() -> None:
     except KeyboardInterrupt:
         err.print("interrupted: committed episodes are intact; re-run to finish", highlight=False)
         sys.exit(130)
-    except Exception as exc:  # click usage errors and the like
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        if isinstance(exc, click.exceptions.Abort):
-            sys.exit(130)
-        raise

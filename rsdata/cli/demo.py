@@ -11,7 +11,10 @@ def register(app: typer.Typer) -> None:
     """Add the command to ``app``."""
     app.command(
         "demo",
-        help="Generate a small realistic sample (RealSense bag, video, WAM log, frame folder), ingest it and show info.",
+        help=(
+            "Generate a small realistic sample (RealSense .bag and .db3, video, WAM log, RS-RGBD frame folder), "
+            "ingest it and show info.\n\nExample: rsdata demo --out /tmp/rsdata-demo"
+        ),
     )(demo_command)
 
 
@@ -26,9 +29,11 @@ def demo_command(
 
     console = Console()
     console.print(f"[bold]rsdata demo[/]: writing the sample to {out / 'sample'} and ingesting it into {out / 'dataset'}")
-    report, _info = run_demo(out, workers)
+    report, note, _info = run_demo(out, workers)
     for r in report.results:
         console.print(f"  {r.status:9s} {r.episode or r.source}  {r.message}", highlight=False)
+    if note:
+        console.print(f"  {note}", highlight=False)
     info_command(out / "dataset", as_json=False)
     console.print(f"\nOpen any {out}/dataset/episodes/*/streams.mcap in Foxglove Studio to see the streams.")
     if report.failed:

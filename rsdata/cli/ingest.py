@@ -8,7 +8,14 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    SpinnerColumn,
+    TextColumn,
+    TimeElapsedColumn,
+)
 
 from rsdata.format.codecs import COLOR_CODECS
 
@@ -70,7 +77,10 @@ def ingest_command(
             elif r.status == "skipped":
                 console.print(f"[dim]skipped[/]  {r.episode}  (unchanged: {r.source})", highlight=False)
             else:
-                console.print(f"[green]ingested[/] {r.episode}  {r.frames} frames in {r.seconds:.2f} s", highlight=False)
+                counts = ", ".join(
+                    f"{n} {what}" for n, what in ((r.frames, "frames"), (r.samples, "samples")) if n
+                ) or "nothing"
+                console.print(f"[green]ingested[/] {r.episode}  {counts} in {r.seconds:.2f} s", highlight=False)
             for w in r.warnings:
                 console.print(f"  [yellow]warning:[/] {w}", highlight=False, soft_wrap=True)
     if report.failed:

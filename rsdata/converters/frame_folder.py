@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from rsdata.converters import profiles
-from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import ProfileError, SourceError
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.format.records import COLOR, DEPTH, CameraIntrinsics, Frame, Recording, StreamSpec
 
 KIND = "frame_folder"
@@ -89,7 +89,7 @@ def find_videos(task_dir: Path, profile: str | None = None) -> list[Path]:
             for child in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
                 walk(child, depth - 1)
 
-    walk(Path(task_dir), 2)
+    walk(Path(task_dir), 4)  # dataset root / release / task / video
     return found
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from rosbags.rosbag1 import Reader, ReaderError
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rsdata.converters import profiles
 from rsdata.errors import SourceError
@@ -34,6 +34,8 @@ _TOPIC = re.compile(
     r"^/device_(?P<dev>\d+)/sensor_(?P<sensor>\d+)/(?P<type>[A-Za-z]+)_(?P<idx>\d+)/(?P<what>image/data|image/metadata|"
     r"imu/data|imu/metadata|info|info/camera_info)$"
 )
+# What rosbags and struct raise on a damaged bag; turned into a located SourceError.
+_DAMAGE = (ReaderError, struct.error, AssertionError, ValueError, KeyError, IndexError, EOFError, OSError)
 _OPTION = re.compile(r"^/device_\d+/sensor_\d+/option/(?P<name>[^/]+)/value$")
 
 
@@ -47,8 +49,8 @@ def detect(path: Path) -> bool:
     try:
         with Reader(path) as reader:
             return any(c.topic.startswith("/device_0/") for c in reader.connections)
-    except ReaderError:
-        return True  # a damaged RealSense bag: let open_recording explain what is wrong
+    except Exception:  # noqa: BLE001 - a damaged bag: let open_recording explain what is wrong
+        return True
 
 
 @dataclass
@@ -155,8 +157,8 @@ class _Bag:
                 for conn, _t, raw in reader.messages(connections=static):
                     self._static(conn.topic, self.typestore.deserialize_ros1(raw, conn.msgtype))
                 self.epoch_offset = self._probe_epoch_offset(reader)
-        except (ReaderError, OSError) as exc:
-            raise SourceError(f"cannot read ROS1 bag: {exc}", self.path) from None
+        except _DAMAGE as exc:
+            raise SourceError(f"cannot read ROS1 bag: {type(exc).__name__}: {exc}".rstrip(": "), self.path) from None
 
     def _probe_epoch_offset(self, reader: Reader) -> int | None:
         """Wall clock minus sensor clock, from the first image that has ``system_time`` metadata.
@@ -251,8 +253,8 @@ class _Bag:
                         continue
                     pending[topic.stream] = _Pending(self._frame(topic, raw, bag_ns, index), bag_ns)
                 yield from self._flush(pending, before=None)
-        except (ReaderError, struct.error) as exc:
-            raise SourceError(f"bag is damaged: {exc}", self.path, f"message {index}") from None
+        except _DAMAGE as exc:
+            raise SourceError(f"bag is damaged: {type(exc).__name__}: {exc}".rstrip(": "), self.path, f"message {index}") from None
 
     def _frame(self, topic: _Topic, raw: bytes, bag_ns: int, index: int) -> Frame:
         try:
@@ -283,22 +285,26 @@ class _Bag:
         return Frame(frame.stream, stamp, frame.image, counter if counter is not None else frame.frame_counter, frame.sensor_timestamp_ns)
 
     def imu(self) -> tuple[ImuSamples, ...]:
+        """Accel and gyro samples at their own rates, on the same clock as the frames."""
         imu_topics = {t: v for t, v in self.topics.items() if v.what == "imu/data"}
         if not imu_topics:
             return ()
         data: dict[str, tuple[list[int], list[tuple[float, float, float]]]] = {}
-        with Reader(self.path) as reader:
-            conns = [c for c in reader.connections if c.topic in imu_topics]
-            for conn, bag_ns, raw in reader.messages(connections=conns):
-                topic = imu_topics[conn.topic]
-                msg = self.typestore.deserialize_ros1(raw, conn.msgtype)
-                vec = msg.linear_acceleration if topic.kind == "accel" else msg.angular_velocity
-                stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-                if stamp < EPOCH_2000_NS and self.epoch_offset is not None:
-                    stamp += self.epoch_offset
-                times, values = data.setdefault(topic.stream, ([], []))
-                times.append(stamp or bag_ns)
-                values.append((vec.x, vec.y, vec.z))
+        try:
+            with Reader(self.path) as reader:
+                conns = [c for c in reader.connections if c.topic in imu_topics]
+                for conn, bag_ns, raw in reader.messages(connections=conns):
+                    topic = imu_topics[conn.topic]
+                    msg = self.typestore.deserialize_ros1(raw, conn.msgtype)
+                    vec = msg.linear_acceleration if topic.kind == "accel" else msg.angular_velocity
+                    stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+                    if stamp < EPOCH_2000_NS and self.epoch_offset is not None:
+                        stamp += self.epoch_offset
+                    times, values = data.setdefault(topic.stream, ([], []))
+                    times.append(stamp or bag_ns)
+                    values.append((vec.x, vec.y, vec.z))
+        except _DAMAGE as exc:
+            raise SourceError(f"IMU messages are damaged: {type(exc).__name__}: {exc}".rstrip(": "), self.path) from None
         return tuple(
             ImuSamples(name, np.asarray(t, np.int64), np.asarray(v, np.float64).reshape(-1, 3)) for name, (t, v) in data.items()
         )

@@ -37,8 +37,8 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import SourceError
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.format.records import CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
 
 KIND = "realsense-ros2"

@@ -29,6 +29,14 @@ def _modules() -> list[ModuleType]:
     return [importlib.import_module(name) for name in CONVERTERS]
 
 
+def _detects(module: ModuleType, path: Path) -> bool:
+    """A converter's ``detect`` that can never raise (a damaged file is simply not claimed)."""
+    try:
+        return bool(module.detect(path))
+    except Exception:  # noqa: BLE001 - detection must not abort a folder scan
+        return False
+
+
 def kinds() -> list[str]:
     """Names of every known source kind."""
     return [m.KIND for m in _modules()]
@@ -40,7 +48,7 @@ def converter_for(path: Path, kind: str | None = None) -> ModuleType:
         if kind is not None:
             if module.KIND == kind:
                 return module
-        elif module.detect(path):
+        elif _detects(module, path):
             return module
     if kind is not None:
         raise UnknownSourceError(f"unknown source kind {kind!r} (known: {', '.join(kinds())})", path)

@@ -19,8 +19,8 @@ from typing import Any
 import av
 import numpy as np
 
-from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import SourceError
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.format.records import COLOR, Frame, Recording, StreamSpec
 
 KIND = "video"
@@ -174,7 +174,8 @@ def _frames(recording: Recording, rotation: int, fps: float | None, announced: i
                 ts = max(last_ns + 1, round(index * period_ns))
                 retimed += 1
             image = _upright(item.to_ndarray(format="rgb24"), rotation)
-            yield Frame(stream=COLOR, timestamp_ns=ts, image=image, frame_counter=index)
+            # The frame number by presentation time: frames lost to damage leave a hole in it.
+            yield Frame(stream=COLOR, timestamp_ns=ts, image=image, frame_counter=round(ts / period_ns))
             last_ns = ts
             index += 1
     finally:

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from rsdata.converters import profiles
-from rsdata.format.layout import sanitize_episode_id
 from rsdata.errors import ProfileError, SourceError
+from rsdata.format.layout import sanitize_episode_id
 from rsdata.format.records import JointTrajectory, Recording
 
 KIND = "wam_log"
@@ -60,7 +60,8 @@ def detect(path: Path) -> bool:
         return head.lstrip()[:1] in (b"[", b"{") and b'"position"' in head
     first = next((ln.strip() for ln in head.decode("utf-8", "replace").splitlines() if ln.strip()), "")
     fields = [f.strip() for f in first.split(",")]
-    return len(fields) > 1 and (all(_is_number(f) for f in fields) or bool(_HEADER_WORDS.search(first)))
+    # time plus at least two joint columns: two-number lines are RS-RGBD label ranges, not logs
+    return len(fields) > 2 and (all(_is_number(f) for f in fields) or bool(_HEADER_WORDS.search(first)))
 
 
 def open_recording(path: Path, profile: str | None = None) -> Recording:
@@ -156,6 +157,8 @@ def _read_json(path: Path, prof: dict[str, Any]) -> _Log:
         where = f"sample {i}"
         if not isinstance(sample, dict) or keys[0] not in sample or not sample.get(keys[1]):
             raise SourceError(f"sample lacks {keys[0]!r} or {keys[1]!r}", path, where)
+        if not isinstance(sample[keys[1]], list):
+            raise SourceError(f"{keys[1]!r} is not a list of joint values", path, where)
         times.append(_to_ns(sample[keys[0]], scale, path, where))
         width = width or len(sample[keys[1]])
         rows.append([_vector(sample.get(k), width, k, path, where, required=k == keys[1])
@@ -303,8 +306,8 @@ def _read_bag(path: Path, prof: dict[str, Any]) -> _Log:
                                   f"{', '.join(topics) or 'none'})", path)
             chosen = [c for c in conns if c.topic == topic]
             msgs = [(t, typestore.deserialize_ros1(raw, c.msgtype)) for c, t, raw in reader.messages(chosen)]
-    except ReaderError as exc:
-        raise SourceError(f"cannot read ROS1 bag: {exc}", path) from None
+    except (ReaderError, AssertionError, ValueError, KeyError, IndexError, EOFError, OSError) as exc:
+        raise SourceError(f"cannot read ROS1 bag: {type(exc).__name__}: {exc}".rstrip(": "), path) from None
     names = list(msgs[0][1].name) if msgs else []
     times, pos, labels, warnings = [], [], [], []
     extra: dict[str, list[np.ndarray]] = {"velocity": [], "effort": []}

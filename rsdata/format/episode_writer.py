@@ -341,7 +341,6 @@ class EpisodeWriter:
             "episode": rec.episode,
             "source": str(rec.source),
             "source_kind": rec.kind,
-            "source_sha256": None,
             "start_ns": start,
             "end_ns": end,
             "duration_s": (end - start) / 1e9,

@@ -12,7 +12,7 @@
           frames.parquet         one row per camera frame
           joints.parquet         arm joint samples (if any)
           imu.parquet            IMU samples (if any)
-        .tmp-<episode>-<pid>/    an episode being written (ignored by readers)
+        .tmp-<episode>-<token>/  an episode being written (ignored by readers, removed by the next writer)
 """
 
 from __future__ import annotations
@@ -26,14 +26,6 @@ EPISODES = "episodes"
 MCAP = "streams.mcap"
 TABLE_FILES = {"episode": "episode.parquet", "frames": "frames.parquet", "joints": "joints.parquet", "imu": "imu.parquet"}
 TMP_PREFIX = ".tmp-"
-
-_EPISODE_ID = re.compile(r"^[a-z0-9][a-z0-9_\-]*$")
-
-
-def is_episode_id(name: str) -> bool:
-    """Episode ids are lowercase letters, digits, ``_`` and ``-``."""
-    return bool(_EPISODE_ID.match(name))
-
 
 def sanitize_episode_id(name: str) -> str:
     """Turn a file or folder name into a valid episode id."""

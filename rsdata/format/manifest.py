@@ -80,6 +80,25 @@ def sha256_file(path: Path, chunk: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
+def source_fingerprint(path: Path) -> tuple[int, int]:
+    """(size, mtime_ns) of a file, or summed sizes and latest mtime of a folder's files."""
+    if path.is_file():
+        st = path.stat()
+        return st.st_size, st.st_mtime_ns
+    files = [p.stat() for p in path.rglob("*") if p.is_file()]
+    return sum(s.st_size for s in files), max((s.st_mtime_ns for s in files), default=0)
+
+
+def source_sha256(path: Path) -> str:
+    """Content hash of a source file, or of a folder's file names and contents."""
+    if path.is_file():
+        return sha256_file(path)
+    digest = hashlib.sha256()
+    for p in sorted(q for q in path.rglob("*") if q.is_file()):
+        digest.update(str(p.relative_to(path)).encode() + b"\0" + sha256_file(p).encode())
+    return digest.hexdigest()
+
+
 def read_manifest(dataset: Path) -> Manifest:
     """Read and check the manifest of ``dataset``."""
     path = dataset / MANIFEST

@@ -72,9 +72,9 @@ def stamp(ns: int) -> Timestamp:
 class ChannelRegistry:
     """Registers each schema once and each topic once on an MCAP writer."""
 
-    def __init__(self, writer: McapWriter) -> None:
+    def __init__(self, writer: McapWriter, schemas: dict[str, int] | None = None) -> None:
         self._writer = writer
-        self._schemas: dict[str, int] = {}
+        self._schemas: dict[str, int] = dict(schemas or {})  # schema name -> id already written
         self.channels: dict[str, int] = {}
 
     def protobuf(self, topic: str, message_class: Any, metadata: dict[str, str] | None = None) -> int:

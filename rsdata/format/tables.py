@@ -13,7 +13,6 @@ EPISODE = pa.schema(
         ("episode", pa.string()),
         ("source", pa.string()),
         ("source_kind", pa.string()),
-        ("source_sha256", pa.string()),
         ("start_ns", pa.int64()),
         ("end_ns", pa.int64()),
         ("duration_s", pa.float64()),

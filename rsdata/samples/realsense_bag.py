@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 from rosbags.rosbag1 import Writer
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rsdata.samples.frame_folder import synth_frame
 

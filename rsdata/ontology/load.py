@@ -1,0 +1,342 @@
+"""Load OWL ontologies offline, and read the command vocabulary and commonsense from them.
+
+Each load gets a fresh owlready2 ``World``. owl:imports resolve from local files only (catalog-v001.xml,
+declared IRIs of the files beside, owlready2's file-name rule): one without a local file raises
+:class:`OntologyError` before owlready2 could try the network, and during a load owlready2's own
+``urlopen`` is swapped for one that refuses, so nothing is ever fetched.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+import threading
+import types
+import urllib.parse
+import xml.etree.ElementTree as ET
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import owlready2
+import owlready2.namespace as _owl_ns
+from owlready2 import Ontology, Or, Restriction, ThingClass, World
+
+from rsdata.errors import OntologyError
+from rsdata.ontology.vocabulary import ACTION, FLUID, MANIPULATOR, NULL, OBJECT, RELATION, Vocabulary
+
+__all__ = ["Commonsense", "commonsense", "load_ontology", "vocabulary"]
+
+RSDATA_NS = "http://www.semanticweb.org/zone/ontologies/2019/11/object_onto/rsdata#"
+_OWL = "{http://www.w3.org/2002/07/owl#}"
+_RDF = "{http://www.w3.org/1999/02/22-rdf-syntax-ns#}"
+_WORD = re.compile(r"[a-z][a-z0-9_]*\Z")
+_SNAKE = re.compile(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])")
+
+# The RS-RGBD command vocabulary (shared/RS-RGBD-VOCABULARY.md, V2 plus V1's words): word -> category.
+_DOC_WORDS = {
+    MANIPULATOR: "wam human wamarm humanhand",
+    OBJECT: "blender_cup centric_bowl centric_mug cereal_box glass_cup glass_mug glass_water_kettle hard_bottle "
+    "hard_water_kettle iron_pan iron_pot milk_can oil_bottle paper_cup pasta pasta_box plastic_bottle rice_bag",
+    FLUID: "beverage cold_milk cold_oil cold_water hot_milk hot_water water milk rice cereal_flake",
+    ACTION: "move grasp hold pour release empty_move", RELATION: "from to with", NULL: "empty none",
+}
+EXPECTED: dict[str, str] = {w: c for c, words in _DOC_WORDS.items() for w in words.split()}
+GRAMMAR_WORDS = tuple(w for w, c in EXPECTED.items() if c in (ACTION, RELATION, NULL))
+NAME_WORDS = {"WAMArm": ("wam", "wamarm"), "HumanHand": ("human", "humanhand")}  # V2 word, V1 alias
+ALIASES = {alias: word for word, alias in NAME_WORDS.values()}
+
+_LOCK = threading.Lock()
+
+
+def _scan(path: Path) -> tuple[str | None, list[str]]:
+    """The declared ontology IRI and the owl:imports IRIs of one file, without loading it."""
+    base, iri, imports = path.as_uri(), None, []
+    try:
+        for event, elem in ET.iterparse(path, events=("start", "end")):
+            tag = elem.tag
+            if event == "start" and tag == _RDF + "RDF":
+                base = elem.get("{http://www.w3.org/XML/1998/namespace}base", base)
+            elif event == "start" and tag == _OWL + "Ontology" and iri is None:
+                iri = elem.get(_RDF + "about") or elem.get("ontologyIRI") or ""
+                iri = urllib.parse.urljoin(base, iri) if iri else base
+            elif event == "end" and tag == _OWL + "imports":
+                target = elem.get(_RDF + "resource") or next((c.get(_RDF + "about") for c in elem), None)
+                if target:
+                    imports.append(urllib.parse.urljoin(base, target))
+            elif event == "end" and tag == _OWL + "Import" and elem.text:  # OWL/XML
+                imports.append(urllib.parse.urljoin(base, elem.text.strip()))
+            elif event == "end" and tag == _OWL + "Ontology":
+                break
+    except ET.ParseError as exc:
+        raise OntologyError(f"not a readable RDF/XML or OWL/XML ontology: {exc}", path,
+                            f"line {exc.position[0]}") from None
+    return iri, imports
+
+
+def _norm(iri: str) -> str:  # SOMA-HOME imports SOMA-ALL.owl, which declares SOMA-All.owl
+    return iri.rstrip("#/").lower()
+
+
+def _catalog(folder: Path) -> dict[str, Path]:
+    """Protégé's catalog-v001.xml beside the ontology: import IRI -> local file."""
+    file = folder / "catalog-v001.xml"
+    if not file.is_file():
+        return {}
+    try:
+        root = ET.parse(file).getroot()
+    except ET.ParseError as exc:
+        raise OntologyError(f"unreadable XML catalog: {exc}", file, f"line {exc.position[0]}") from None
+    return {_norm(e.get("name", "")): folder / urllib.parse.unquote(e.get("uri", ""))
+            for e in root.iter() if e.tag.endswith("}uri") and e.get("name") and e.get("uri")}
+
+
+def _declared(folder: Path) -> dict[str, Path]:
+    """Declared ontology IRI -> file, for the ontology files in one folder."""
+    out: dict[str, Path] = {}
+    for file in sorted(folder.iterdir()):
+        if file.suffix.lower() in (".owl", ".rdf", ".xml", ".owx") and file.name != "catalog-v001.xml":
+            with suppress(OntologyError, OSError):  # an unreadable neighbour names nothing
+                out.setdefault(_norm(_scan(file)[0] or ""), file)
+    return out
+
+
+def _locate(iri: str, importer: Path) -> Path:
+    """The local file for one import IRI (catalog, declared IRIs, file name), else OntologyError."""
+    folder, name = importer.parent, iri.rstrip("#/").rsplit("/", 1)[-1]
+
+    def candidates() -> Iterator[Path | None]:
+        if iri.startswith("file:"):
+            yield Path(urllib.parse.unquote(urllib.parse.urlparse(iri).path))
+        yield _catalog(folder).get(_norm(iri))
+        yield _declared(folder).get(_norm(iri))
+        yield from (folder / name, folder / f"{name}.owl")
+
+    found = next((c for c in candidates() if c is not None and c.is_file()), None)
+    if found is None:
+        raise OntologyError(f"owl:imports <{iri}> has no local file (none beside it, none in a "
+                            "catalog-v001.xml); rsdata never fetches ontologies from the network", importer)
+    return found
+
+
+def _plan(path: Path) -> tuple[str | None, list[tuple[str, Path]]]:
+    """The root's IRI and its imports closure as (import IRI, file), dependencies first."""
+    order: list[tuple[str, Path]] = []
+    seen: set[Path] = {path}
+
+    def visit(file: Path) -> str | None:
+        declared, imports = _scan(file)
+        for iri in imports:
+            if any(iri.rstrip("#/") + e in _owl_ns.PREDEFINED_ONTOLOGIES for e in ("", "#", "/")):
+                continue  # shipped inside owlready2 (Dublin Core ...)
+            local = _locate(iri, file).resolve()
+            if local not in seen:
+                seen.add(local)
+                visit(local)
+                order.append((iri, local))
+        return declared
+
+    return visit(path), order
+
+
+@contextmanager
+def _offline(folders: list[Path]) -> Iterator[list[str]]:
+    """For one load: owlready2's onto_path is the given folders, and its urlopen refuses (records the IRI)."""
+    refused: list[str] = []
+
+    def refuse(url: object, *args: object, **kwargs: object) -> None:
+        refused.append(str(getattr(url, "full_url", url)))
+        raise OSError(f"rsdata: network access refused for {url}")
+
+    with _LOCK:
+        saved = list(_owl_ns.onto_path), _owl_ns.urllib
+        _owl_ns.onto_path[:] = [str(f) for f in folders]
+        _owl_ns.urllib = types.SimpleNamespace(parse=urllib.parse, request=types.SimpleNamespace(urlopen=refuse))
+        try:
+            yield refused
+        finally:
+            _owl_ns.onto_path[:], _owl_ns.urllib = saved
+
+
+def load_ontology(path: str | Path) -> Ontology:
+    """Load an OWL ontology and its imports, offline, into a fresh owlready2 World."""
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise OntologyError("no such ontology file", path)
+    root_iri, imports = _plan(path)
+    world = World()
+    folders = list(dict.fromkeys([path.parent, *(f.parent for _, f in imports)]))
+    current = path
+    with _offline(folders) as refused:
+        try:
+            for iri, current in [*imports, (root_iri or path.as_uri(), path)]:  # dependencies first
+                with current.open("rb") as handle:
+                    onto = world.get_ontology(iri).load(fileobj=handle)
+            return onto
+        except Exception as exc:  # noqa: BLE001 - owlready2 raises many types on bad input
+            if refused:
+                raise OntologyError(f"owl:imports <{refused[0]}> has no local file; rsdata never fetches "
+                                    "ontologies from the network", current) from None
+            line = m.group(0) if (m := re.search(r"line \d+", str(exc))) else None
+            raise OntologyError(f"cannot parse the ontology: {exc}", current, line) from None
+
+
+def _entities(onto: Ontology) -> tuple[list[ThingClass], list[object]]:
+    """Classes and object properties of the ontology and everything it imports, in IRI order."""
+    ontos = list(onto.indirectly_imported_ontologies())
+    classes = {c.iri: c for o in ontos for c in o.classes()}
+    props = {p.iri: p for o in ontos for p in o.object_properties()}
+    return [classes[k] for k in sorted(classes)], [props[k] for k in sorted(props)]
+
+
+def _annotated_words(props: list[object], entity: object) -> list[str]:
+    """commandWord values, and rdfs:labels that are doc words or sit under DomainThing/DomainAction."""
+    words = [str(v) for p in props for v in p[entity]]
+    ours = isinstance(entity, ThingClass) and bool(_tops(entity))
+    words += [str(v) for v in getattr(entity, "label", []) if ours or str(v) in EXPECTED]
+    return list(dict.fromkeys(w for w in words if _WORD.match(w)))
+
+
+def _tops(cls: ThingClass) -> set[str]:
+    """Names of cls and its ancestors if it sits under DomainThing/DomainAction, else nothing."""
+    return names if (names := {a.name for a in cls.ancestors()}) & {"DomainThing", "DomainAction"} else set()
+
+
+def _category(entity: object, word: str) -> str:
+    """Category from where the class sits under the RS-RGBD tops, else the doc's category."""
+    if not isinstance(entity, ThingClass):
+        return RELATION
+    names = _tops(entity)
+    if names:
+        for marks, category in (({"NoAction", "NullEntity"}, NULL), ({"DomainAction"}, ACTION),
+                                ({"Operator"}, MANIPULATOR), ({"FluidFood"}, FLUID)):
+            if names & marks:
+                return category
+        return OBJECT
+    return EXPECTED.get(word, OBJECT)
+
+
+def _build_vocabulary(onto: Ontology, source: str) -> tuple[Vocabulary, dict[str, object]]:
+    """The vocabulary, and word -> entity for the commonsense."""
+    classes, props = _entities(onto)
+    words: dict[str, str] = {}
+    aliases: dict[str, str] = {}
+    named: dict[str, object] = {}
+    by_rule = [(c, [w for w in NAME_WORDS.get(c.name, (_SNAKE.sub("_", c.name).lower(),)) if w in EXPECTED])
+               for c in classes]
+    word_props = [p for p in onto.world.annotation_properties() if p.name == "commandWord"]
+    annotated = [(e, _annotated_words(word_props, e)) for e in [*classes, *props]]
+    labelled = {e.iri for e, ws in annotated if ws}
+    for entity, entity_words in [*annotated, *(pair for pair in by_rule if pair[0].iri not in labelled)]:
+        for word in entity_words:
+            if word in words or word in aliases:
+                continue
+            if ALIASES.get(word) in entity_words:
+                aliases[word] = ALIASES[word]
+            else:
+                words[word] = _category(entity, word)
+                named[word] = entity
+    missing = tuple(w for w in EXPECTED if w not in words and w not in aliases)
+    for word in GRAMMAR_WORDS:  # the grammar still needs them: the doc's words, reported as missing
+        words.setdefault(word, EXPECTED[word])
+    vocab = Vocabulary(words=types.MappingProxyType(words),
+                       concepts=types.MappingProxyType({w: e.name for w, e in named.items()}),
+                       aliases=types.MappingProxyType(aliases), source=source, missing=missing)
+    return vocab, named
+
+
+@dataclass(frozen=True)
+class Commonsense:
+    """What the ontology says a label may combine: grasp affordances, containers, fluids, pourables."""
+
+    grasps: Mapping[str, frozenset[str]]  # manipulator word -> object words it can grasp
+    containers: frozenset[str] = frozenset()
+    fluids: frozenset[str] = frozenset()
+    pourables: frozenset[str] = frozenset()  # what a pour may move (the Pour axioms; else the fluids)
+    aliases: Mapping[str, str] = field(default_factory=dict)
+    source: str = ""
+
+    def grasp_known(self, manipulator: str) -> bool:
+        """Whether the ontology states any grasp affordance of this manipulator."""
+        return bool(self.grasps.get(self.aliases.get(manipulator, manipulator)))
+
+    def can_grasp(self, manipulator: str, obj: str) -> bool:
+        """Whether ``manipulator`` can grasp ``obj`` (False when the ontology does not say so)."""
+        allowed = self.grasps.get(self.aliases.get(manipulator, manipulator), frozenset())
+        return self.aliases.get(obj, obj) in allowed
+
+    def can_pour(self, food: str, source: str, target: str) -> bool:
+        """Whether ``pour food from source to target`` fits: a pourable food and two containers."""
+        return food in self.pourables and source in self.containers and target in self.containers
+
+
+def _fillers(value: object) -> set[ThingClass]:
+    """Named classes a restriction's filler stands for (unions flattened, equivalent unions too)."""
+    if isinstance(value, Or):
+        return set().union(*(_fillers(v) for v in value.Classes))
+    if isinstance(value, ThingClass):
+        return {value}.union(*(_fillers(e) for e in value.equivalent_to if isinstance(e, Or)))
+    return set()
+
+
+def _restrictions(cls: ThingClass, prop: str, kind: int) -> list[set[ThingClass]]:
+    """Fillers of ``prop some/only X`` restrictions on cls and its ancestors."""
+    return [_fillers(r.value) for a in cls.ancestors() if isinstance(a, ThingClass) for r in a.is_a
+            if isinstance(r, Restriction) and r.type == kind and getattr(r.property, "name", None) == prop]
+
+
+def _grasps(manipulator: ThingClass, container: ThingClass) -> bool:
+    """``container ⊑ isGraspableBy some M`` (M an ancestor of the manipulator) or the exact
+    ``manipulator ⊑ canGrasp some container``; capped by ``canGrasp only`` restrictions."""
+    up_m, up_c = manipulator.ancestors(), container.ancestors()
+    some = any(f & up_m for f in _restrictions(container, "isGraspableBy", owlready2.SOME))
+    some = some or any(container in f for f in _restrictions(manipulator, "canGrasp", owlready2.SOME))
+    return some and all(f & up_c for f in _restrictions(manipulator, "canGrasp", owlready2.ONLY))
+
+
+def _build_commonsense(vocab: Vocabulary, named: dict[str, object]) -> Commonsense:
+    classes = {w: e for w, e in named.items() if isinstance(e, ThingClass)}
+    ups = {w: {a.name for a in c.ancestors()} for w, c in classes.items()}
+    containers = frozenset(w for w in classes if "Container" in ups[w])
+    fluids = vocab.of(FLUID)
+    grasps = {m: frozenset(c for c in containers if _grasps(classes[m], classes[c]))
+              for m in vocab.of(MANIPULATOR) if m in classes}
+    pour = classes.get("pour")
+    allowed = set().union(*(f for k in (owlready2.SOME, owlready2.ONLY)
+                            for f in _restrictions(pour, "hasPouredFood", k))) if pour is not None else set()
+    names = {c.name for c in allowed}
+    pourables = frozenset(w for w in classes if ups[w] & names) if names else fluids
+    return Commonsense(grasps=types.MappingProxyType(grasps), containers=containers, fluids=fluids,
+                       pourables=pourables, aliases=vocab.aliases, source=vocab.source)
+
+
+def _analyse(onto: Ontology, source: str) -> tuple[Vocabulary, Commonsense]:
+    vocab, named = _build_vocabulary(onto, source)
+    return vocab, _build_commonsense(vocab, named)
+
+
+@functools.lru_cache(maxsize=32)
+def _analyse_file(path: str, mtime_ns: int, size: int) -> tuple[Vocabulary, Commonsense]:
+    """Load once per (resolved path, mtime, size): repeated validation is fast."""
+    return _analyse(load_ontology(path), path)
+
+
+def _both(source: str | Path | Ontology) -> tuple[Vocabulary, Commonsense]:
+    if not isinstance(source, (str, Path)):
+        return _analyse(source, source.base_iri)
+    resolved = Path(source).resolve()
+    if not resolved.is_file():
+        raise OntologyError("no such ontology file", resolved)
+    stat = resolved.stat()
+    return _analyse_file(str(resolved), stat.st_mtime_ns, stat.st_size)
+
+
+def vocabulary(source: str | Path | Ontology) -> Vocabulary:
+    """The command vocabulary an ontology names (a file is loaded once and cached)."""
+    return _both(source)[0]
+
+
+def commonsense(source: str | Path | Ontology) -> Commonsense:
+    """The commonsense (grasp affordances, containers, fluids, pourables) of an ontology."""
+    return _both(source)[1]
