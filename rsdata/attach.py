@@ -17,19 +17,16 @@ from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-from mcap.reader import make_reader
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
 
-from rsdata import __version__
 from rsdata.commit import commit_revision, dataset_lock, folder_files
 from rsdata.converters import registry
 from rsdata.dataset import Dataset, Episode
 from rsdata.errors import DatasetError, SourceError
 from rsdata.format import layout, mcap_streams, tables
-from rsdata.format.episode_writer import CHUNK_SIZE, SideStreams, add_joints, joints_table
+from rsdata.format.episode_writer import add_joints, joints_table
 from rsdata.format.layout import MCAP, TABLE_FILES
 from rsdata.format.manifest import source_sha256
+from rsdata.format.mcap_rewrite import rewrite_mcap
 from rsdata.format.records import EPOCH_2000_NS, JointTrajectory, Recording
 
 ATTACHED = "attached_joints"  # manifest option recording the attached log
@@ -42,43 +39,6 @@ def _on_episode_clock(joints: JointTrajectory, start_ns: int) -> tuple[JointTraj
     shift = start_ns - int(joints.timestamp_ns[0])
     note = f"joint log is on a relative clock: shifted by {shift} ns to start with the episode"
     return replace(joints, timestamp_ns=joints.timestamp_ns + shift), note
-
-
-def _rewrite_mcap(old: Path, new: Path, joints: JointTrajectory) -> None:
-    """Copy every record of ``old`` into ``new``, merging the joint samples in by time."""
-    with old.open("rb") as src, new.open("wb") as dst:
-        reader = make_reader(src)
-        summary = reader.get_summary()
-        if summary is None:
-            raise DatasetError("episode MCAP has no summary", old)
-        writer = McapWriter(dst, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        writer.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
-        schema_ids = {
-            sid: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data) for sid, s in summary.schemas.items()
-        }
-        channel_ids = {}
-        for cid, ch in summary.channels.items():
-            if ch.topic == mcap_streams.JOINTS_TOPIC:
-                continue  # replaced by the attached log
-            channel_ids[cid] = writer.register_channel(
-                topic=ch.topic, message_encoding=ch.message_encoding, schema_id=schema_ids.get(ch.schema_id, 0),
-                metadata=dict(ch.metadata),
-            )
-        channels = mcap_streams.ChannelRegistry(writer, {s.name: schema_ids[sid] for sid, s in summary.schemas.items()})
-        side = SideStreams(writer)
-        add_joints(side, channels, joints)
-        for _schema, channel, message in reader.iter_messages(log_time_order=True):
-            if channel.id not in channel_ids:
-                continue
-            side.write_until(message.log_time)
-            writer.add_message(
-                channel_id=channel_ids[channel.id], log_time=message.log_time, publish_time=message.publish_time,
-                sequence=message.sequence, data=message.data,
-            )
-        side.write_until(None)
-        for meta in reader.iter_metadata():
-            writer.add_metadata(meta.name, dict(meta.metadata))
-        writer.finish()
 
 
 def attach_joints(dataset: Path, episode: str, source: Path, kind: str | None = None, profile: str | None = None) -> str:
@@ -111,7 +71,9 @@ def attach_locked(dataset: Path, episode: str, source: Path, recording: Recordin
         for name in (TABLE_FILES["frames"], TABLE_FILES["imu"]):
             if (ep.dir / name).exists():
                 shutil.copy2(ep.dir / name, tmp / name)
-        _rewrite_mcap(ep.mcap_path, tmp / MCAP, joints)
+        rewrite_mcap(
+            ep.mcap_path, tmp / MCAP, {mcap_streams.JOINTS_TOPIC}, lambda channels, side: add_joints(side, channels, joints)
+        )
         pq.write_table(joints_table(episode, joints), tmp / TABLE_FILES["joints"])
         row = _episode_row(info, joints, warnings, start, end)
         pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), tmp / TABLE_FILES["episode"])

@@ -136,6 +136,7 @@ def _write_one(
         "sha256": digest,
         "samples": int(row["joint_samples"] + row["imu_samples"]),
         "warnings": list(recording.warnings),
+        "annotations_dir": row["annotations_dir"],
         "seconds": time.perf_counter() - started,
     }
 
@@ -167,6 +168,32 @@ def _reattach(dataset: Path, episode: str, log: str) -> str:
         return "re-" + attach_locked(dataset, episode, Path(log), recording)
     except RsdataError as exc:
         return f"the joint log attached before could not be attached again: {exc}"
+
+
+def _label(dataset: Path, episode: str, annotations_dir: str | None, previous: EpisodeEntry | None) -> list[str]:
+    """Apply the labels beside the source (``semantics/``) and those applied before; the lock is held.
+
+    Returns warnings: records that could not be used are reported, not fatal.
+    """
+    from rsdata.annotations.attach import LABELS_OPTION, label_episode_locked
+    from rsdata.annotations.read import read_annotations
+    from rsdata.annotations.records import ParseResult
+
+    files = [Path(annotations_dir)] if annotations_dir else []
+    if previous is not None:
+        files += [Path(e["source"]) for e in previous.options.get(LABELS_OPTION, [])]
+    files = [f for f in dict.fromkeys(files) if f.exists() and not (annotations_dir and Path(annotations_dir) in f.parents)]
+    if not files:
+        return []
+    try:
+        parsed = ParseResult.merge(read_annotations(f, episode=episode) for f in files)
+        mine = [s for s in parsed.segments if layout.sanitize_episode_id(s.episode) == episode]
+        result = label_episode_locked(dataset, episode, mine, sources=files)
+    except RsdataError as exc:
+        return [f"labels not applied: {exc}"]
+    notes = [f"labelled {result.labelled_frames} of {result.frames} frames from {', '.join(f.name for f in files)}"]
+    notes += [f"label finding: {f.file}:{f.line}: {f.message}" for f in parsed.findings]
+    return notes
 
 
 def _unchanged(entry: EpisodeEntry | None, path: Path, options: WriteOptions) -> bool:
@@ -219,7 +246,8 @@ def ingest(
             warnings = list(outcome["warnings"])
             if previous is not None and "attached_joints" in previous.options:
                 warnings.append(_reattach(out, episode, previous.options["attached_joints"]["source"]))
-                manifest = read_manifest(out)
+            warnings += _label(out, episode, outcome["annotations_dir"], previous)
+            manifest = read_manifest(out)
             outcome["warnings"] = warnings
             report.results.append(
                 SourceResult(

@@ -147,8 +147,11 @@ def analyze_command(text: str, vocab: Vocabulary) -> tuple[Command | None, list[
     if not toks:
         return None, [Problem("empty-label", "the label is empty", 0, 0, f"write `{g.none}` for no action")]
     for t in (t for t in toks if t.category is None):
-        close = difflib.get_close_matches(t.word, known, n=1, cutoff=0.6)
-        hint = f"did you mean `{close[0]}`?" if close else ""
+        if t.word in known:  # a command word the grammar knows but this ontology names nothing for
+            hint = "the ontology names no concept for it: extend the ontology or use ontology/rsdata.owl"
+        else:
+            close = difflib.get_close_matches(t.word, known, n=1, cutoff=0.6)
+            hint = f"did you mean `{close[0]}`?" if close else ""
         bad("unknown-word", f"`{t.word}` is not in the vocabulary", t, hint)
     marks = [(t, v) for t in toks for v, words in g.versions.items() if t.word in words]
     version = marks[0][1] if marks else None  # the first release-specific word sets the command's release

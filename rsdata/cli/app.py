@@ -46,12 +46,10 @@ def fail(message: str, code: int = 1) -> None:
 
 
 def _register() -> None:
-    from rsdata.cli import attach, demo, info, ingest
+    from rsdata.cli import annotate, attach, demo, info, ingest, validate, vocab
 
-    ingest.register(app)
-    info.register(app)
-    attach.register(app)
-    demo.register(app)
+    for command in (ingest, info, attach, annotate, validate, vocab, demo):
+        command.register(app)
 
 
 _register()

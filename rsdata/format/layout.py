@@ -12,6 +12,7 @@
           frames.parquet         one row per camera frame
           joints.parquet         arm joint samples (if any)
           imu.parquet            IMU samples (if any)
+          segments.parquet       labelled frame ranges (if labelled)
         .tmp-<episode>-<token>/  an episode being written (ignored by readers, removed by the next writer)
 """
 
@@ -24,7 +25,13 @@ MANIFEST = "manifest.json"
 LOCK = ".lock"
 EPISODES = "episodes"
 MCAP = "streams.mcap"
-TABLE_FILES = {"episode": "episode.parquet", "frames": "frames.parquet", "joints": "joints.parquet", "imu": "imu.parquet"}
+TABLE_FILES = {
+    "episode": "episode.parquet",
+    "frames": "frames.parquet",
+    "joints": "joints.parquet",
+    "imu": "imu.parquet",
+    "segments": "segments.parquet",
+}
 TMP_PREFIX = ".tmp-"
 
 def sanitize_episode_id(name: str) -> str:

@@ -16,8 +16,10 @@ import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
+from foxglove_schemas_protobuf.Event_pb2 import Event
 from foxglove_schemas_protobuf.JointState_pb2 import JointState
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.KeyValuePair_pb2 import KeyValuePair
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import Writer as McapWriter
@@ -27,6 +29,7 @@ from rsdata.format.records import CameraIntrinsics
 
 PROFILE = ""  # not a ROS recording: protobuf + JSON channels
 JOINTS_TOPIC = "/joints"
+LABELS_TOPIC = "/labels"
 
 
 def image_topic(stream: str) -> str:
@@ -180,6 +183,15 @@ def joint_states_message(
                 fields[key] = float(values[j])
         joints.append(JointState(**fields))
     return JointStates(timestamp=stamp(ns), joints=joints)
+
+
+def event_message(start_ns: int, end_ns: int, metadata: dict[str, str]) -> Event:
+    """A ``foxglove.Event`` spanning ``start_ns..end_ns`` (a label segment on Foxglove's timeline)."""
+    return Event(
+        start_time=stamp(start_ns),
+        end_time=stamp(end_ns),
+        metadata=[KeyValuePair(key=k, value=v) for k, v in metadata.items()],
+    )
 
 
 def imu_payload(ns: int, xyz: np.ndarray) -> bytes:

@@ -74,4 +74,19 @@ IMU = pa.schema(
     ]
 )
 
-TABLES: dict[str, pa.Schema] = {"episode": EPISODE, "frames": FRAMES, "joints": JOINTS, "imu": IMU}
+SEGMENTS = pa.schema(
+    [
+        ("episode", pa.string()),
+        ("start", pa.int64()),  # inclusive frame numbers of the episode's primary stream (frame_counter)
+        ("end", pa.int64()),
+        ("type", pa.string()),  # command, action, kb, V1 lefthand/righthand/wamarm
+        ("text", pa.string()),
+        ("alternatives", pa.list_(pa.string())),
+        ("source", pa.string()),  # the annotation file
+        ("line", pa.int32()),  # where its record starts
+        ("text_line", pa.int32()),  # the line holding the label text
+        ("clip", pa.string()),
+    ]
+)
+
+TABLES: dict[str, pa.Schema] = {"episode": EPISODE, "frames": FRAMES, "joints": JOINTS, "imu": IMU, "segments": SEGMENTS}

@@ -1,0 +1,209 @@
+"""Attach labels to committed episodes: the ``segments`` table, frame label columns, MCAP events.
+
+Segment ranges are inclusive frame numbers of the episode's primary stream
+(colour, else depth) as the source numbers them: the ``frame_counter`` (the
+``{i}`` of an RS-RGBD dump, the RealSense frame counter), so a dropped frame
+never shifts a label. Each frame of that stream takes the ``command`` and
+``action`` of the segment holding it; every segment becomes a ``foxglove.Event``
+on ``/labels`` so it shows on Foxglove's timeline. Labelling writes a new
+episode revision through the usual commit.
+"""
+
+from __future__ import annotations
+
+import shutil
+import uuid
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+from foxglove_schemas_protobuf.Event_pb2 import Event
+
+from rsdata.annotations.records import ERROR, Finding, ParseResult, Segment
+from rsdata.commit import commit_revision, folder_files
+from rsdata.dataset import Dataset, Episode
+from rsdata.errors import DatasetError
+from rsdata.format import layout, mcap_streams, tables
+from rsdata.format.episode_writer import SideStreams
+from rsdata.format.layout import MCAP, TABLE_FILES, sanitize_episode_id
+from rsdata.format.manifest import sha256_file
+from rsdata.format.mcap_rewrite import rewrite_mcap
+from rsdata.format.records import COLOR, DEPTH
+
+LABEL_COLUMNS = {"command": "command", "action": "action"}  # segment type -> frames column
+LABELS_OPTION = "labels"  # manifest option: the annotation files applied, for re-ingest
+
+
+@dataclass(frozen=True)
+class LabelResult:
+    """What labelling one episode did."""
+
+    episode: str
+    segments: int
+    labelled_frames: int
+    frames: int
+
+
+def primary_stream(ep: Episode) -> str:
+    """The stream labels refer to: colour, else depth."""
+    names = {s["name"] for s in ep.info["streams"]}
+    for name in (COLOR, DEPTH):
+        if name in names:
+            return name
+    raise DatasetError(f"episode {ep.id} has no colour or depth frames to label", ep.dir)
+
+
+def frame_numbers(rows: pd.DataFrame) -> np.ndarray:
+    """Frame numbers of a stream's rows: the device counter, else the storage index."""
+    counters = rows["frame_counter"]
+    return np.where(counters.isna(), rows["frame_index"], counters).astype(np.int64)
+
+
+def segments_of(ep: Episode) -> list[Segment]:
+    """The segments stored with an episode (empty when it is unlabelled)."""
+    path = ep.dir / TABLE_FILES["segments"]
+    if TABLE_FILES["segments"] not in ep.entry.files:
+        return []
+    return [
+        Segment(
+            start=r["start"], end=r["end"], type=r["type"], text=r["text"], alternatives=tuple(r["alternatives"]),
+            source=r["source"], line=r["line"], episode=r["episode"], clip=r["clip"] or "", text_line=r["text_line"],
+        )
+        for r in pq.read_table(path, schema=tables.SEGMENTS).to_pylist()
+    ]
+
+
+def _segments_table(episode: str, segments: Sequence[Segment]) -> pa.Table:
+    rows = [
+        {
+            "episode": episode, "start": s.start, "end": s.end, "type": s.type, "text": s.text,
+            "alternatives": list(s.alternatives), "source": s.source, "line": s.line, "text_line": s.text_line,
+            "clip": s.clip or None,
+        }
+        for s in sorted(segments, key=lambda s: (s.type, s.start, s.end))
+    ]
+    return pa.Table.from_pylist(rows, schema=tables.SEGMENTS)
+
+
+def _label_frames(frames: pd.DataFrame, stream: str, segments: Sequence[Segment]) -> tuple[pd.DataFrame, int]:
+    """Fill the label columns of ``stream``'s rows; return the table and how many frames got a command."""
+    frames = frames.copy()
+    for column in LABEL_COLUMNS.values():
+        frames[column] = None
+    mask_stream = (frames["stream"] == stream).to_numpy()
+    numbers = frame_numbers(frames[mask_stream])
+    for type_, column in LABEL_COLUMNS.items():
+        values = np.full(len(numbers), None, dtype=object)
+        for s in sorted((s for s in segments if s.type == type_), key=lambda s: s.start):
+            values[(numbers >= s.start) & (numbers <= s.end)] = s.text
+        frames.loc[mask_stream, column] = values
+    labelled = int(frames.loc[mask_stream, "command"].notna().sum())
+    return frames, labelled
+
+
+def _events(ep: Episode, stream: str, segments: Sequence[Segment]) -> list[tuple[int, Event]]:
+    rows = ep.stream_frames(stream)
+    numbers = frame_numbers(rows)
+    stamps = rows["timestamp_ns"].to_numpy(dtype=np.int64)
+    out = []
+    for s in segments:
+        inside = np.flatnonzero((numbers >= s.start) & (numbers <= s.end))
+        if len(inside) == 0:
+            continue  # out of range: reported by `rsdata validate`
+        meta = {"type": s.type, "text": s.text, "frames": f"{s.start}-{s.end}", "source": f"{Path(s.source).name}:{s.line}"}
+        if len(s.alternatives) > 1:
+            meta["alternatives"] = " | ".join(s.alternatives)
+        out.append((int(stamps[inside[0]]), mcap_streams.event_message(int(stamps[inside[0]]), int(stamps[inside[-1]]), meta)))
+    return sorted(out, key=lambda e: e[0])
+
+
+def _add_events(events: list[tuple[int, Event]]):  # type: ignore[no-untyped-def]
+    def add(channels: mcap_streams.ChannelRegistry, side: SideStreams) -> None:
+        if not events:
+            return
+        channel = channels.protobuf(mcap_streams.LABELS_TOPIC, Event)
+        side.add(channel, np.array([t for t, _e in events], dtype=np.int64), lambda i: events[i][1].SerializeToString())
+
+    return add
+
+
+def label_episode_locked(
+    dataset: Path, episode: str, segments: Iterable[Segment], replace_types: Iterable[str] | None = None,
+    sources: Iterable[Path] = (),
+) -> LabelResult:
+    """Give ``episode`` these segments (replacing its segments of the same types); the lock is held."""
+    segments = [replace(s, episode=episode) for s in segments]
+    ds = Dataset(dataset)
+    ep = ds.episode(episode)
+    replaced = set(replace_types) if replace_types is not None else {s.type for s in segments}
+    kept = [s for s in segments_of(ep) if s.type not in replaced]
+    merged = kept + segments
+    stream = primary_stream(ep)
+    frames, labelled = _label_frames(ep.frames, stream, merged)
+    tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
+    tmp.mkdir()
+    try:
+        for name in ("episode", "joints", "imu"):
+            if (ep.dir / TABLE_FILES[name]).exists():
+                shutil.copy2(ep.dir / TABLE_FILES[name], tmp / TABLE_FILES[name])
+        pq.write_table(pa.Table.from_pandas(frames, schema=tables.FRAMES, preserve_index=False), tmp / TABLE_FILES["frames"])
+        pq.write_table(_segments_table(episode, merged), tmp / TABLE_FILES["segments"])
+        rewrite_mcap(ep.mcap_path, tmp / MCAP, {mcap_streams.LABELS_TOPIC}, _add_events(_events(ep, stream, merged)))
+        options = dict(ep.entry.options)
+        applied = {e["source"]: e for e in options.get(LABELS_OPTION, [])}
+        for src in sources:
+            src = Path(src).resolve()
+            files = sorted(src.glob("*.txt")) if src.is_dir() else [src]
+            digest = sha256_file(files[0]) if len(files) == 1 else ",".join(sha256_file(f)[:16] for f in files)
+            applied[str(src)] = {"source": str(src), "sha256": digest}
+        options[LABELS_OPTION] = list(applied.values())
+        ep.close()
+        commit_revision(dataset, ds.manifest, tmp, replace(ep.entry, options=options, files=folder_files(tmp)))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return LabelResult(episode, len(merged), labelled, len(ep.stream_frames(stream)))
+
+
+@dataclass(frozen=True)
+class AnnotateReport:
+    """Labels applied per episode, and what the files said was wrong."""
+
+    labelled: tuple[LabelResult, ...]
+    findings: tuple[Finding, ...]
+
+
+def annotate(dataset: Path, files: Sequence[Path], episode: str | None = None, fmt: str = "auto") -> AnnotateReport:
+    """Attach (or replace, type by type) the labels in ``files`` to the dataset's episodes.
+
+    Segments go to the episode they name (RS-RGBD: the video folder; IIT-V2C: the
+    video id; canonical: its episode column) unless ``episode`` is given. Records
+    with errors are left out and returned as findings; good ones are applied.
+    """
+    from rsdata.annotations.read import read_annotations
+    from rsdata.commit import dataset_lock
+
+    results = [read_annotations(Path(f), fmt, episode) for f in files]
+    parsed = ParseResult.merge(results)
+    findings = list(parsed.findings)
+    by_episode: dict[str, list[Segment]] = {}
+    for s in parsed.segments:
+        by_episode.setdefault(episode or sanitize_episode_id(s.episode), []).append(s)
+    Dataset(dataset)  # a missing dataset is an error before locking
+    labelled = []
+    with dataset_lock(dataset):
+        known = set(Dataset(dataset).episode_ids)
+        for ep_id, segs in by_episode.items():
+            if ep_id not in known:
+                findings.append(
+                    Finding(ERROR, "unknown-episode", f"labels for episode {ep_id!r}, which the dataset does not hold",
+                            segs[0].source, segs[0].line, hint="check the episode id with `rsdata info`, or pass --episode")
+                )
+                continue
+            sources = sorted({Path(s.source) for s in segs if Path(s.source).is_file()})
+            labelled.append(label_episode_locked(dataset, ep_id, segs, sources=sources))
+    return AnnotateReport(tuple(labelled), tuple(findings))

@@ -1,0 +1,46 @@
+"""``rsdata annotate DATASET FILE...``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "annotate",
+        help=(
+            "Attach or replace (type by type) the labels of a dataset's episodes from annotation files: RS-RGBD "
+            "semantics/*.txt or folders, IIT-V2C, or rsdata's canonical label file.\n\n"
+            "Example: rsdata annotate my_dataset raw/wam_grasp_pour/wam_water_plasticbottle1_glasscup3/semantics"
+        ),
+    )(annotate_command)
+
+
+def annotate_command(
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    files: list[Path] = typer.Argument(..., help="Annotation files or semantics/ folders."),
+    episode: str = typer.Option(None, "--episode", help="Episode the labels belong to (default: named by the files)."),
+    fmt: str = typer.Option("auto", "--format", help="auto, rs-rgbd, iit-v2c or canonical."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+) -> None:
+    from rsdata.annotations.attach import annotate
+
+    report = annotate(dataset, files, episode, fmt)
+    if as_json:
+        typer.echo(json.dumps({"labelled": [asdict(r) for r in report.labelled],
+                               "findings": [asdict(f) for f in report.findings]}, indent=2))
+    else:
+        console = Console()
+        for r in report.labelled:
+            console.print(f"[green]labelled[/] {r.episode}: {r.segments} segments, {r.labelled_frames} of {r.frames} frames",
+                          highlight=False)
+        for f in report.findings:
+            console.print(f"{f.file}:{f.line}: [red]{f.severity}[/] {f.check}: {f.message}", highlight=False, soft_wrap=True)
+    if report.findings:
+        raise typer.Exit(1)

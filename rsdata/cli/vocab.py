@@ -1,0 +1,49 @@
+"""``rsdata vocab [--ontology OWL]``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "vocab",
+        help="Print the command vocabulary the validator reads from an ontology.\n\nExample: rsdata vocab --ontology object_onto.owl --json",
+    )(vocab_command)
+
+
+def vocab_command(
+    ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
+    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+) -> None:
+    from rsdata.ontology.load import vocabulary
+    from rsdata.ontology.vocabulary import CATEGORIES
+    from rsdata.validate.run import default_ontology
+
+    path = ontology or default_ontology()
+    vocab = vocabulary(path)
+    data = {
+        "ontology": str(path),
+        "words": {c: sorted(vocab.of(c)) for c in CATEGORIES},
+        "aliases": dict(sorted(vocab.aliases.items())),
+        "concepts": dict(sorted(vocab.concepts.items())),
+        "missing": list(vocab.missing),
+    }
+    if as_json:
+        typer.echo(json.dumps(data, indent=2))
+        return
+    console = Console()
+    table = Table("category", "words", title=f"vocabulary of {path.name}")
+    for category, words in data["words"].items():
+        table.add_row(category, ", ".join(f"{w} ({vocab.concepts[w]})" if w in vocab.concepts else w for w in words))
+    console.print(table)
+    if data["aliases"]:
+        console.print("aliases: " + ", ".join(f"{a} → {w}" for a, w in data["aliases"].items()), highlight=False)
+    if data["missing"]:
+        console.print(f"[yellow]not named by this ontology:[/] {', '.join(data['missing'])}", highlight=False)

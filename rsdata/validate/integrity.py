@@ -1,0 +1,364 @@
+"""Dataset-integrity checks of ``rsdata validate``: manifest, MCAP structure, table row counts.
+
+Done in Python because the ``mcap`` CLI (``mcap doctor``) is not available here. Every
+check returns :class:`~rsdata.annotations.records.Finding` records and never raises on
+a damaged file: corruption is an ``error``, leftovers are a ``warning``. MCAP findings
+name the file and the byte offset of the record at fault ("byte N"; ``line`` is None).
+"""
+
+from __future__ import annotations
+
+import shlex
+import struct
+import zlib
+from collections import Counter
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    MessageIndex,
+    Schema,
+    Statistics,
+)
+
+from rsdata.annotations.records import ERROR, WARNING, Finding
+from rsdata.dataset import Dataset
+from rsdata.format.layout import EPISODES, MCAP, TABLE_FILES, TMP_PREFIX
+from rsdata.format.manifest import EpisodeEntry, sha256_file
+
+MAGIC = b"\x89MCAP0\r\n"
+CLEANUP = "re-run rsdata ingest to clean up"
+_DAMAGE = (McapError, struct.error, ValueError, KeyError, IndexError, UnicodeDecodeError, zstandard.ZstdError)
+_READ: dict[int, Any] = {
+    Opcode.HEADER: Header.read, Opcode.FOOTER: Footer.read, Opcode.SCHEMA: Schema.read,
+    Opcode.CHANNEL: Channel.read, Opcode.CHUNK: Chunk.read, Opcode.MESSAGE_INDEX: MessageIndex.read,
+    Opcode.CHUNK_INDEX: ChunkIndex.read, Opcode.STATISTICS: Statistics.read, Opcode.DATA_END: DataEnd.read,
+}
+
+
+def _reingest(dataset: Dataset, entry: EpisodeEntry) -> str:
+    src, out = shlex.quote(entry.source), shlex.quote(str(dataset.path))
+    return f"re-ingest the source: rsdata ingest {src} --out {out} --force"
+
+
+def check_integrity(dataset: Dataset) -> list[Finding]:
+    """All integrity checks: manifest, MCAP structure and row counts."""
+    return check_manifest(dataset) + check_mcap(dataset) + check_row_counts(dataset)
+
+
+def check_manifest(dataset: Dataset) -> list[Finding]:
+    """Listed files exist with the manifest's size and sha256; no unlisted files or leftover folders."""
+    out: list[Finding] = []
+    for entry in dataset.manifest.episodes:
+        folder, hint = dataset.path / entry.dir, _reingest(dataset, entry)
+        for name, meta in entry.files.items():
+            f, problem = folder / name, ""
+            if not f.is_file():
+                check, problem = "manifest-missing", "listed in the manifest but missing"
+            elif (size := f.stat().st_size) != meta.bytes:
+                check, problem = "manifest-size", f"{size} bytes, the manifest says {meta.bytes}"
+            elif sha256_file(f) != meta.sha256:
+                check, problem = "manifest-sha256", "content does not match the manifest's sha256"
+            if problem:
+                out.append(Finding(ERROR, check, problem, str(f), None, entry.id, hint=hint))
+        for f in sorted(folder.rglob("*")) if folder.is_dir() else ():
+            if f.is_file() and f.relative_to(folder).as_posix() not in entry.files:
+                msg = "file in an episode folder but not listed in the manifest"
+                out.append(Finding(WARNING, "manifest-unlisted", msg, str(f), None, entry.id, hint=CLEANUP))
+    listed = {entry.dir for entry in dataset.manifest.episodes}
+    root = dataset.path / EPISODES
+    for child in sorted(root.iterdir()) if root.is_dir() else ():
+        if f"{EPISODES}/{child.name}" not in listed:
+            tmp = child.name.startswith(TMP_PREFIX)
+            msg = "unfinished episode folder (an interrupted write)" if tmp else "not listed in the manifest"
+            out.append(Finding(WARNING, "leftover", msg, str(child), None, hint=CLEANUP))
+    return out
+
+
+def _decode(op: int, body: bytes) -> Any:
+    """One record from its body (``None`` for kinds the checks do not look into)."""
+    stream = ReadDataStream(BytesIO(body))
+    if op == Opcode.MESSAGE:
+        return Message.read(stream, len(body))
+    return _READ[op](stream) if op in _READ else None
+
+
+def _records(data: bytes, start: int) -> Any:
+    """``(offset, opcode, end, record or exception)`` of each record; stops where a record overruns."""
+    pos = start
+    while pos + 9 <= len(data):
+        op, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        end = pos + 9 + length
+        if end > len(data):
+            yield pos, op, end, EOFError(f"record runs past the end ({len(data)} bytes)")
+            return
+        try:
+            yield pos, op, end, _decode(op, data[pos + 9 : end])
+        except _DAMAGE as exc:
+            yield pos, op, end, exc
+        pos = end
+
+
+class _Scan:
+    """One pass over an MCAP file's records, like ``mcap doctor``; problems become findings."""
+
+    def __init__(self, path: Path, episode: str, hint: str) -> None:
+        self.path, self.episode, self.hint = path, episode, hint
+        self.findings: list[Finding] = []
+        self.defs: dict[tuple[type, int], tuple[int, Any]] = {}  # (Schema|Channel, id) -> first (offset, record)
+        self.counts: Counter[int] = Counter()  # messages actually read, per channel
+        self.chunks: dict[int, tuple[Chunk, int, dict[int, Message]]] = {}  # offset -> chunk, length, messages
+        self.message_indexes: dict[int, int] = {}  # offset -> channel id
+        self.chunk_indexes: list[tuple[int, ChunkIndex]] = []
+        self.stats: tuple[int, Statistics] | None = None
+        self.data_end: int | None = None  # offset just past DataEnd
+
+    def add(self, check: str, offset: int, message: str) -> None:
+        msg = f"byte {offset}: {message}"
+        self.findings.append(Finding(ERROR, check, msg, str(self.path), None, self.episode, hint=self.hint))
+
+    def run(self) -> list[Finding]:
+        try:
+            data = self.path.read_bytes()
+        except OSError as exc:
+            self.add("mcap-magic", 0, f"cannot be read: {exc.strerror or exc}")
+            return self.findings
+        try:
+            footer = self.walk(data)
+            if footer is not None:
+                self.cross_check(data, *footer)
+        except Exception as exc:  # noqa: BLE001 - a damaged file gives a finding, never a traceback
+            self.add("mcap-record", 0, f"could not be checked: {type(exc).__name__}: {exc}")
+        return self.findings
+
+    def walk(self, data: bytes) -> tuple[int, Footer] | None:
+        """Read the records in file order; return the Footer and its offset when one is reached."""
+        if data[:8] != MAGIC:
+            self.add("mcap-magic", 0, "does not start with the MCAP magic: not an MCAP file")
+            return None
+        if len(data) < 16 or data[-8:] != MAGIC:
+            self.add("mcap-magic", max(len(data) - 8, 0), "does not end with the MCAP magic (truncated?)")
+        last_chunk, end = -1, 8
+        for pos, op, end, rec in _records(data, 8):
+            if isinstance(rec, Exception):
+                self.add("mcap-record", pos, f"malformed record (opcode 0x{op:02x}): {rec or type(rec).__name__}")
+                continue
+            if pos == 8 and not isinstance(rec, Header):
+                self.add("mcap-header", 8, "the first record is not a Header")
+            if isinstance(rec, Chunk):
+                self.chunk(pos, end - pos, rec)
+                last_chunk = pos
+            elif isinstance(rec, MessageIndex):
+                self.message_index(pos, rec, last_chunk)
+            elif isinstance(rec, DataEnd):
+                crc = zlib.crc32(data[:pos])
+                if rec.data_section_crc not in (0, crc):
+                    self.add("mcap-data-crc", pos, f"DataEnd CRC {rec.data_section_crc:#010x}, computed {crc:#010x}")
+                self.data_end = end
+            elif isinstance(rec, Statistics):
+                self.stats = (pos, rec)
+            elif isinstance(rec, ChunkIndex):
+                self.chunk_indexes.append((pos, rec))
+            elif isinstance(rec, Footer):
+                return pos, rec
+            else:
+                self.record(pos, rec)
+        self.add("mcap-footer", min(end, len(data)), f"file ends ({len(data)} bytes) without a Footer (truncated)")
+        return None
+
+    def record(self, pos: int, rec: Any) -> None:
+        """A Schema, Channel or Message record, at top level or inside the chunk at ``pos``."""
+        if isinstance(rec, Message):
+            self.counts[rec.channel_id] += 1
+            if (Channel, rec.channel_id) not in self.defs:
+                self.defs[(Channel, rec.channel_id)] = (pos, None)  # reported once
+                self.add("mcap-channel", pos, f"message on channel {rec.channel_id}, defined by no Channel before it")
+        elif isinstance(rec, (Schema, Channel)):
+            first = self.defs.setdefault((type(rec), rec.id), (pos, rec))[1]
+            what = "mcap-schema" if isinstance(rec, Schema) else "mcap-channel"
+            if first is not None and first != rec:
+                self.add(what, pos, f"{type(rec).__name__} {rec.id} differs from its first definition")
+            if isinstance(rec, Schema) and not (rec.encoding == "jsonschema" or (
+                    rec.encoding == "protobuf" and rec.name.startswith("foxglove."))):
+                self.add(what, pos, f"schema {rec.name!r} ({rec.encoding}) is neither foxglove.* protobuf nor jsonschema")
+
+    def chunk(self, pos: int, length: int, chunk: Chunk) -> None:
+        inner: dict[int, Message] = {}
+        self.chunks[pos] = (chunk, length, inner)
+        if chunk.compression not in ("zstd", ""):
+            self.add("mcap-chunk", pos, f"chunk compression {chunk.compression!r} is not zstd")
+            return
+        try:
+            raw = zstandard.decompress(chunk.data, chunk.uncompressed_size) if chunk.compression else chunk.data
+        except zstandard.ZstdError as exc:
+            self.add("mcap-chunk", pos, f"chunk does not decompress: {exc}")
+            return
+        crc = zlib.crc32(raw)
+        if len(raw) != chunk.uncompressed_size or chunk.uncompressed_crc not in (0, crc):
+            self.add("mcap-chunk-crc", pos, f"chunk CRC {chunk.uncompressed_crc:#010x} ({chunk.uncompressed_size} "
+                     f"bytes), computed {crc:#010x} ({len(raw)} bytes)")
+        for at, op, _end, rec in _records(raw, 0):
+            if isinstance(rec, Exception):
+                self.add("mcap-chunk", pos, f"malformed record (opcode 0x{op:02x}) at offset {at} inside the chunk")
+                return
+            self.record(pos, rec)
+            if isinstance(rec, Message):
+                inner[at] = rec
+        times = [m.log_time for m in inner.values()]
+        if times and (min(times), max(times)) != (chunk.message_start_time, chunk.message_end_time):
+            self.add("mcap-chunk", pos, f"chunk times {chunk.message_start_time}..{chunk.message_end_time}, "
+                     f"its messages span {min(times)}..{max(times)}")
+
+    def message_index(self, pos: int, index: MessageIndex, chunk_at: int) -> None:
+        self.message_indexes[pos] = index.channel_id
+        inner = self.chunks[chunk_at][2] if chunk_at in self.chunks else {}
+        for log_time, offset in index.records:
+            msg = inner.get(offset)
+            if msg is None or msg.channel_id != index.channel_id or msg.log_time != log_time:
+                self.add("mcap-message-index", pos, f"entry (time {log_time}, offset {offset}) does not point at a "
+                         f"message of channel {index.channel_id} in the chunk at byte {chunk_at}")
+                return
+
+    def cross_check(self, data: bytes, fpos: int, footer: Footer) -> None:
+        """Summary against data: summary CRC, chunk indexes, statistics, channels' schemas."""
+        if data[fpos + 29 : fpos + 37] != MAGIC and data[-8:] == MAGIC:
+            self.add("mcap-magic", fpos + 29, "no MCAP magic right after the Footer")
+        if self.data_end is None:
+            self.add("mcap-record", fpos, "no DataEnd record before the Footer")
+        if footer.summary_start == 0:
+            self.add("mcap-summary", fpos, "no summary section (the Footer's summary_start is 0)")
+            return
+        if self.data_end is not None and footer.summary_start != self.data_end:
+            self.add("mcap-summary", fpos, f"summary_start {footer.summary_start}, DataEnd ends at {self.data_end}")
+        crc = zlib.crc32(data[footer.summary_start : fpos + 25])
+        if footer.summary_crc not in (0, crc):
+            self.add("mcap-summary-crc", footer.summary_start,
+                     f"summary CRC {footer.summary_crc:#010x} in the Footer, computed {crc:#010x}")
+        for pos, ci in self.chunk_indexes:
+            if ci.chunk_start_offset not in self.chunks:
+                self.add("mcap-chunk-index", pos, f"points at byte {ci.chunk_start_offset}, not a Chunk record")
+                continue
+            chunk, length, _ = self.chunks[ci.chunk_start_offset]
+            said = (ci.message_start_time, ci.message_end_time, ci.chunk_length, ci.compressed_size)
+            if said != (chunk.message_start_time, chunk.message_end_time, length, len(chunk.data)):
+                self.add("mcap-chunk-index", pos, f"disagrees with the chunk at byte {ci.chunk_start_offset} "
+                         f"(times {ci.message_start_time}..{ci.message_end_time}, length or size)")
+            for channel, offset in ci.message_index_offsets.items():
+                if self.message_indexes.get(offset) != channel:
+                    self.add("mcap-chunk-index", pos, f"byte {offset} is no MessageIndex of channel {channel}")
+        for pos in sorted(set(self.chunks) - {ci.chunk_start_offset for _p, ci in self.chunk_indexes}):
+            self.add("mcap-chunk-index", pos, "chunk missing from the summary's chunk index")
+        self.check_statistics(fpos)
+        for (kind, _id), (pos, channel) in sorted(self.defs.items(), key=lambda kv: kv[1][0]):
+            if kind is Channel and channel is not None and (Schema, channel.schema_id) not in self.defs:
+                self.add("mcap-schema", pos, f"channel {channel.topic}: schema {channel.schema_id} does not exist")
+
+    def check_statistics(self, footer_at: int) -> None:
+        if self.stats is None:
+            self.add("mcap-statistics", footer_at, "the summary has no Statistics record")
+            return
+        pos, st = self.stats
+        total = sum(self.counts.values())
+        if st.message_count != total:
+            self.add("mcap-statistics", pos, f"message_count {st.message_count}, the file holds {total} messages")
+        for cid in sorted(set(st.channel_message_counts) | set(self.counts)):
+            said, got = st.channel_message_counts.get(cid, 0), self.counts.get(cid, 0)
+            if said != got:
+                self.add("mcap-statistics", pos, f"channel {cid}: count {said}, the file holds {got} messages")
+        if st.chunk_count != len(self.chunks):
+            self.add("mcap-statistics", pos, f"chunk_count {st.chunk_count}, the file holds {len(self.chunks)}")
+
+
+def check_mcap(dataset: Dataset) -> list[Finding]:
+    """Each episode's ``streams.mcap`` is structurally sound and self-consistent, like ``mcap doctor``."""
+    out: list[Finding] = []
+    for entry in dataset.manifest.episodes:
+        out += _Scan(dataset.path / entry.dir / MCAP, entry.id, _reingest(dataset, entry)).run()
+    return out
+
+
+def _topic_counts(path: Path) -> Counter[str]:
+    """Messages per topic, from the MCAP summary statistics."""
+    with path.open("rb") as handle:
+        summary = make_reader(handle).get_summary()
+    if summary is None or summary.statistics is None:
+        raise ValueError("the MCAP has no summary statistics")
+    counts: Counter[str] = Counter()
+    for cid, n in summary.statistics.channel_message_counts.items():
+        counts[summary.channels[cid].topic] += n
+    return counts
+
+
+def check_row_counts(dataset: Dataset) -> list[Finding]:
+    """Table rows match the MCAP's message counts and the episode row; frame indexes and times are ordered."""
+    out: list[Finding] = []
+    for entry in dataset.manifest.episodes:
+        folder, hint = dataset.path / entry.dir, _reingest(dataset, entry)
+
+        def bad(check: str, table: str, message: str, frame: int | None = None) -> None:
+            file = folder / TABLE_FILES.get(table, table)  # noqa: B023 - used within this iteration only
+            out.append(Finding(ERROR, check, message, str(file), None, entry.id, frame, hint))  # noqa: B023
+
+        try:
+            topics = _topic_counts(folder / MCAP)
+        except (*_DAMAGE, OSError, AttributeError) as exc:
+            bad("row-count", MCAP, f"message counts unreadable, rows not compared: {exc or type(exc).__name__}")
+            continue
+        tables: dict[str, dict[str, list[Any]]] = {}
+        for name, file in TABLE_FILES.items():
+            try:
+                tables[name] = pq.read_table(folder / file).to_pydict() if file in entry.files else {}
+            except (OSError, pa.ArrowException) as exc:
+                bad("row-count", name, f"table does not read: {exc}")
+        frames, joints, imu = (tables.get(t, {}) for t in ("frames", "joints", "imu"))
+        per_stream: dict[str, list[tuple[int, int]]] = {}
+        for stream, index, ts in zip(frames.get("stream", []), frames.get("frame_index", []),
+                                     frames.get("timestamp_ns", []), strict=False):
+            per_stream.setdefault(stream, []).append((index, ts))
+        image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
+        for stream in sorted(set(per_stream) | image_streams) if "frames" in tables else ():
+            rows, msgs = per_stream.get(stream, []), topics[f"/{stream}/image"]
+            if len(rows) != msgs:
+                bad("row-count", "frames", f"stream {stream}: {len(rows)} rows, {msgs} messages on /{stream}/image")
+            wrong = next((i for i, (index, _ts) in enumerate(rows) if index != i), None)
+            if wrong is not None:
+                bad("frame-index", "frames", f"stream {stream}: frame_index {rows[wrong][0]} at position "
+                    f"{wrong} (must be 0..n-1)", wrong)
+            back = next((i for i in range(1, len(rows)) if rows[i][1] is None or rows[i - 1][1] is None
+                         or rows[i][1] < rows[i - 1][1]), None)
+            if back is not None:
+                bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {back}", back)
+        if "joints" in tables and len(joints.get("timestamp_ns", [])) != topics["/joints"]:
+            bad("row-count", "joints", f"{len(joints['timestamp_ns'])} rows, {topics['/joints']} messages on /joints")
+        sensors = Counter(imu.get("sensor", []))
+        for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():
+            if sensors[sensor] != topics[f"/imu/{sensor}"]:
+                bad("row-count", "imu", f"{sensors[sensor]} {sensor} rows, {topics[f'/imu/{sensor}']} messages "
+                    f"on /imu/{sensor}")
+        row = tables.get("episode")
+        if row is None or len(tables) < len(TABLE_FILES):
+            continue
+        if len(row.get("episode", [])) != 1:
+            bad("episode-row", "episode", f"{len(row.get('episode', []))} rows, expected 1")
+            continue
+        actual = {"color_frames": len(per_stream.get("color", [])), "depth_frames": len(per_stream.get("depth", [])),
+                  "joint_samples": len(joints.get("timestamp_ns", [])), "imu_samples": sum(sensors.values())}
+        for column, n in actual.items():
+            if row.get(column, [n])[0] not in (None, n):
+                bad("episode-row", "episode", f"{column} is {row[column][0]}, the tables hold {n}")
+    return out

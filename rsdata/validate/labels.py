@@ -1,0 +1,163 @@
+"""Label checks: vocabulary, grammar, manipulator, segment ranges, coverage, commonsense.
+
+Every finding names the annotation file and line the label came from (kept in
+the ``segments`` table), the episode and the first frame, and carries a fix hint.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from rsdata.annotations.grammar import Command, analyze_command, check_commands
+from rsdata.annotations.records import ERROR, WARNING, Finding, Problem, Segment
+from rsdata.annotations.rs_rgbd import episode_manipulator, find_overlaps
+from rsdata.ontology.load import Commonsense
+from rsdata.ontology.vocabulary import Vocabulary
+
+LABEL_CHECKS = ("vocabulary", "grammar", "manipulator", "segments", "coverage", "commonsense")
+COMMAND_TYPES = ("command",)
+GRASPING = ("grasp", "hold", "release")  # actions whose object the manipulator holds; pour holds its source
+
+
+def family(check: str) -> str:
+    """The ``--checks`` family of a grammar problem name."""
+    if check == "unknown-word":
+        return "vocabulary"
+    if check == "wrong-manipulator":
+        return "manipulator"
+    return "grammar"
+
+
+@dataclass(frozen=True)
+class EpisodeFrames:
+    """What the coverage and range checks need of an episode: its primary stream's frame numbers."""
+
+    episode: str
+    numbers: np.ndarray  # frame numbers (frame_counter) of the primary stream, ascending
+    labelled: np.ndarray  # bool: the frame has a command
+
+
+def vocabulary_findings(vocab: Vocabulary, ontology: str) -> list[Finding]:
+    """What the ontology lacks for the command language (one finding, not a crash)."""
+    if not vocab.missing:
+        return []
+    return [
+        Finding(
+            WARNING, "vocabulary",
+            f"the ontology names no concept for {len(vocab.missing)} command word(s): {', '.join(vocab.missing)}",
+            ontology, None,
+            hint="labels using these words are reported as unknown; extend the ontology or use ontology/rsdata.owl",
+        )
+    ]
+
+
+class _Commands:
+    """Parses each distinct label text once (datasets repeat the same few commands)."""
+
+    def __init__(self, vocab: Vocabulary) -> None:
+        self._parse = lru_cache(maxsize=None)(lambda text: analyze_command(text, vocab))
+
+    def __call__(self, text: str) -> tuple[Command | None, list[Problem]]:
+        return self._parse(text)
+
+
+def check_segments(
+    segments: Sequence[Segment],
+    vocab: Vocabulary,
+    sense: Commonsense | None,
+    checks: Iterable[str],
+    frames: dict[str, EpisodeFrames] | None = None,
+) -> list[Finding]:
+    """Run the label ``checks`` over ``segments`` (from files or a dataset's ``segments`` table)."""
+    wanted = set(checks)
+    findings: list[Finding] = []
+    if wanted & {"vocabulary", "grammar", "manipulator"}:
+        manipulator_of = episode_manipulator if "manipulator" in wanted else None
+        grammar = check_commands(segments, vocab, COMMAND_TYPES, manipulator_of)
+        findings += [f for f in grammar if family(f.check) in wanted]
+    if "commonsense" in wanted and sense is not None:
+        parse = _Commands(vocab)
+        for seg in (s for s in segments if s.type in COMMAND_TYPES):
+            for alt in seg.alternatives or (seg.text,):
+                command, _problems = parse(alt)
+                if command is not None:
+                    findings += _commonsense(seg, command, sense)
+    if "segments" in wanted:
+        findings += _ranges(segments, frames or {})
+    if "coverage" in wanted and frames:
+        findings += _coverage(frames.values())
+    return findings
+
+
+def _finding(seg: Segment, severity: str, check: str, message: str, hint: str) -> Finding:
+    return Finding(severity, check, message, seg.source, seg.label_line, seg.episode or None, seg.start, hint)  # type: ignore[arg-type]
+
+
+def _commonsense(seg: Segment, command: Command, sense: Commonsense) -> list[Finding]:
+    """Labels the ontology's commonsense forbids: grasping what the manipulator cannot, odd pours."""
+    out = []
+    held = command.args.get("object") if command.action in GRASPING else command.args.get("source")
+    if held and command.manipulator and sense.grasp_known(command.manipulator) and not sense.can_grasp(command.manipulator, held):
+        able = sorted(o for o in sense.grasps.get(sense.aliases.get(command.manipulator, command.manipulator), ()))
+        out.append(_finding(seg, ERROR, "commonsense",
+                            f"the ontology says {command.manipulator} cannot grasp {held}",
+                            f"{command.manipulator} can grasp: {', '.join(able)}"))
+    if command.action == "pour":
+        food, src, dst = (command.args.get(k, "") for k in ("fluid", "source", "target"))
+        if not sense.can_pour(food, src, dst):
+            out.append(_finding(seg, ERROR, "commonsense",
+                                f"`pour {food} from {src} to {dst}` needs a pourable food and two containers",
+                                "check the order: pour FLUID from CONTAINER to CONTAINER"))
+    return out
+
+
+def _ranges(segments: Sequence[Segment], frames: dict[str, EpisodeFrames]) -> list[Finding]:
+    """Overlapping and duplicate ranges per episode and type; ranges outside the episode's frames."""
+    out: list[Finding] = []
+    groups: dict[tuple[str, str, str], list[Segment]] = defaultdict(list)
+    for s in segments:
+        groups[(s.episode, s.type, s.source)].append(s)
+    for (episode, _type, source), segs in groups.items():
+        out += find_overlaps(segs, source, episode)
+    for s in segments:
+        ep = frames.get(s.episode)
+        if ep is None or len(ep.numbers) == 0:
+            continue
+        first, last = int(ep.numbers[0]), int(ep.numbers[-1])
+        if s.end < first or s.start > last:
+            out.append(_finding(s, ERROR, "out-of-range", f"range {s.start}, {s.end} holds no frame of the episode "
+                                f"(frames {first}..{last})", "check the episode the file belongs to"))
+        elif s.start < first or s.end > last:
+            out.append(_finding(s, WARNING, "out-of-range", f"range {s.start}, {s.end} runs past the episode's frames "
+                                f"{first}..{last}", f"clip it to {max(s.start, first)}, {min(s.end, last)}"))
+    return out
+
+
+def _coverage(episodes: Iterable[EpisodeFrames]) -> list[Finding]:
+    """Frames without a command label, as ranges of frame numbers."""
+    out = []
+    for ep in episodes:
+        missing = ep.numbers[~ep.labelled]
+        if len(missing) == 0:
+            continue
+        if len(missing) == len(ep.numbers):
+            out.append(Finding(WARNING, "unlabelled", f"episode {ep.episode} has no labels", None, None, ep.episode,
+                               hint=f"rsdata annotate DATASET LABELS --episode {ep.episode}"))
+            continue
+        runs = _runs(missing)
+        shown = ", ".join(f"{a}-{b}" if a != b else str(a) for a, b in runs[:5]) + (" …" if len(runs) > 5 else "")
+        out.append(Finding(WARNING, "unlabelled", f"{len(missing)} of {len(ep.numbers)} frames have no command: {shown}",
+                           None, None, ep.episode, int(missing[0]), "label them, or `none` for no action"))
+    return out
+
+
+def _runs(numbers: np.ndarray) -> list[tuple[int, int]]:
+    breaks = np.flatnonzero(np.diff(numbers) != 1)
+    starts = np.concatenate([[0], breaks + 1])
+    ends = np.concatenate([breaks, [len(numbers) - 1]])
+    return [(int(numbers[a]), int(numbers[b])) for a, b in zip(starts, ends, strict=True)]
