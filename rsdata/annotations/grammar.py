@@ -147,7 +147,7 @@ def analyze_command(text: str, vocab: Vocabulary) -> tuple[Command | None, list[
     if not toks:
         return None, [Problem("empty-label", "the label is empty", 0, 0, f"write `{g.none}` for no action")]
     for t in (t for t in toks if t.category is None):
-        if t.word in known:  # a command word the grammar knows but this ontology names nothing for
+        if t.word in known or t.word in vocab.missing:  # a command word this ontology names nothing for
             hint = "the ontology names no concept for it: extend the ontology or use ontology/rsdata.owl"
         else:
             close = difflib.get_close_matches(t.word, known, n=1, cutoff=0.6)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 
 def register(app: typer.Typer) -> None:
@@ -41,6 +42,6 @@ def annotate_command(
             console.print(f"[green]labelled[/] {r.episode}: {r.segments} segments, {r.labelled_frames} of {r.frames} frames",
                           highlight=False)
         for f in report.findings:
-            console.print(f"{f.file}:{f.line}: [red]{f.severity}[/] {f.check}: {f.message}", highlight=False, soft_wrap=True)
+            console.print(f"{escape(str(f.file))}:{f.line}: [red]{f.severity}[/] {f.check}: {escape(f.message)}", highlight=False, soft_wrap=True)
     if report.findings:
         raise typer.Exit(1)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -73,15 +74,15 @@ def ingest_command(
     else:
         for r in report.results:
             if r.status == "failed":
-                console.print(f"[red]failed[/]   {r.message}", highlight=False, soft_wrap=True)
+                console.print(f"[red]failed[/]   {escape(r.message)}", highlight=False, soft_wrap=True)
             elif r.status == "skipped":
-                console.print(f"[dim]skipped[/]  {r.episode}  (unchanged: {r.source})", highlight=False)
+                console.print(f"[dim]skipped[/]  {r.episode}  (unchanged: {escape(r.source)})", highlight=False)
             else:
                 counts = ", ".join(
                     f"{n} {what}" for n, what in ((r.frames, "frames"), (r.samples, "samples")) if n
                 ) or "nothing"
                 console.print(f"[green]ingested[/] {r.episode}  {counts} in {r.seconds:.2f} s", highlight=False)
             for w in r.warnings:
-                console.print(f"  [yellow]warning:[/] {w}", highlight=False, soft_wrap=True)
+                console.print(f"  [yellow]warning:[/] {escape(w)}", highlight=False, soft_wrap=True)
     if report.failed:
         raise typer.Exit(1)

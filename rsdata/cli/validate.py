@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 
 def register(app: typer.Typer) -> None:
@@ -65,12 +66,14 @@ def _print(report: object) -> None:
             place = f"{f.file}:{f.line}"
         elif f.file and f.episode:
             place = f"{f.file} (episode {f.episode})"
-        if f.frame is not None and f.episode:
-            place += f" [frame {f.frame}]"
+        if f.frame is not None and f.episode and not f.line:
+            place += f" (frame {f.frame})"
         colour = "red" if f.severity == "error" else "yellow"
-        console.print(f"{place}: [{colour}]{f.severity}[/] [bold]{f.check}[/]: {f.message}", highlight=False, soft_wrap=True)
+        console.print(
+            f"{escape(place)}: [{colour}]{f.severity}[/] [bold]{f.check}[/]: {escape(f.message)}", highlight=False, soft_wrap=True
+        )
         if f.hint:
-            console.print(f"    [dim]hint: {f.hint}[/]", highlight=False, soft_wrap=True)
+            console.print(f"    [dim]hint: {escape(f.hint)}[/]", highlight=False, soft_wrap=True)
     c = report.counts
     looked = ", ".join(f"{v} {k}" for k, v in c.items() if v)
     verdict = "[green]clean[/]" if not report.findings else f"[red]{len(report.errors)} error(s)[/], [yellow]{len(report.warnings)} warning(s)[/]"

@@ -306,59 +306,63 @@ def _topic_counts(path: Path) -> Counter[str]:
 
 def check_row_counts(dataset: Dataset) -> list[Finding]:
     """Table rows match the MCAP's message counts and the episode row; frame indexes and times are ordered."""
+    return [f for entry in dataset.manifest.episodes for f in _episode_rows(dataset, entry)]
+
+
+def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
     out: list[Finding] = []
-    for entry in dataset.manifest.episodes:
-        folder, hint = dataset.path / entry.dir, _reingest(dataset, entry)
+    folder, hint = dataset.path / entry.dir, _reingest(dataset, entry)
 
-        def bad(check: str, table: str, message: str, frame: int | None = None) -> None:
-            file = folder / TABLE_FILES.get(table, table)  # noqa: B023 - used within this iteration only
-            out.append(Finding(ERROR, check, message, str(file), None, entry.id, frame, hint))  # noqa: B023
+    def bad(check: str, table: str, message: str, frame: int | None = None) -> None:
+        file = folder / TABLE_FILES.get(table, table)
+        out.append(Finding(ERROR, check, message, str(file), None, entry.id, frame, hint))
 
+    try:
+        topics = _topic_counts(folder / MCAP)
+    except (*_DAMAGE, OSError, AttributeError) as exc:
+        bad("row-count", MCAP, f"message counts unreadable, rows not compared: {exc or type(exc).__name__}")
+        return out
+    tables: dict[str, dict[str, list[Any]]] = {}
+    for name in ("episode", "frames", "joints", "imu"):
         try:
-            topics = _topic_counts(folder / MCAP)
-        except (*_DAMAGE, OSError, AttributeError) as exc:
-            bad("row-count", MCAP, f"message counts unreadable, rows not compared: {exc or type(exc).__name__}")
-            continue
-        tables: dict[str, dict[str, list[Any]]] = {}
-        for name, file in TABLE_FILES.items():
-            try:
-                tables[name] = pq.read_table(folder / file).to_pydict() if file in entry.files else {}
-            except (OSError, pa.ArrowException) as exc:
-                bad("row-count", name, f"table does not read: {exc}")
-        frames, joints, imu = (tables.get(t, {}) for t in ("frames", "joints", "imu"))
-        per_stream: dict[str, list[tuple[int, int]]] = {}
-        for stream, index, ts in zip(frames.get("stream", []), frames.get("frame_index", []),
-                                     frames.get("timestamp_ns", []), strict=False):
-            per_stream.setdefault(stream, []).append((index, ts))
-        image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
-        for stream in sorted(set(per_stream) | image_streams) if "frames" in tables else ():
-            rows, msgs = per_stream.get(stream, []), topics[f"/{stream}/image"]
-            if len(rows) != msgs:
-                bad("row-count", "frames", f"stream {stream}: {len(rows)} rows, {msgs} messages on /{stream}/image")
-            wrong = next((i for i, (index, _ts) in enumerate(rows) if index != i), None)
-            if wrong is not None:
-                bad("frame-index", "frames", f"stream {stream}: frame_index {rows[wrong][0]} at position "
-                    f"{wrong} (must be 0..n-1)", wrong)
-            back = next((i for i in range(1, len(rows)) if rows[i][1] is None or rows[i - 1][1] is None
-                         or rows[i][1] < rows[i - 1][1]), None)
-            if back is not None:
-                bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {back}", back)
-        if "joints" in tables and len(joints.get("timestamp_ns", [])) != topics["/joints"]:
-            bad("row-count", "joints", f"{len(joints['timestamp_ns'])} rows, {topics['/joints']} messages on /joints")
-        sensors = Counter(imu.get("sensor", []))
-        for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():
-            if sensors[sensor] != topics[f"/imu/{sensor}"]:
-                bad("row-count", "imu", f"{sensors[sensor]} {sensor} rows, {topics[f'/imu/{sensor}']} messages "
-                    f"on /imu/{sensor}")
-        row = tables.get("episode")
-        if row is None or len(tables) < len(TABLE_FILES):
-            continue
-        if len(row.get("episode", [])) != 1:
-            bad("episode-row", "episode", f"{len(row.get('episode', []))} rows, expected 1")
-            continue
-        actual = {"color_frames": len(per_stream.get("color", [])), "depth_frames": len(per_stream.get("depth", [])),
-                  "joint_samples": len(joints.get("timestamp_ns", [])), "imu_samples": sum(sensors.values())}
-        for column, n in actual.items():
-            if row.get(column, [n])[0] not in (None, n):
-                bad("episode-row", "episode", f"{column} is {row[column][0]}, the tables hold {n}")
+            file = TABLE_FILES[name]
+            tables[name] = pq.read_table(folder / file).to_pydict() if file in entry.files else {}
+        except (OSError, pa.ArrowException) as exc:
+            bad("row-count", name, f"table does not read: {exc}")
+    frames, joints, imu = (tables.get(t, {}) for t in ("frames", "joints", "imu"))
+    per_stream: dict[str, list[tuple[int, int]]] = {}
+    for stream, index, ts in zip(frames.get("stream", []), frames.get("frame_index", []),
+                                 frames.get("timestamp_ns", []), strict=False):
+        per_stream.setdefault(stream, []).append((index, ts))
+    image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
+    for stream in sorted(set(per_stream) | image_streams) if "frames" in tables else ():
+        rows, msgs = per_stream.get(stream, []), topics[f"/{stream}/image"]
+        if len(rows) != msgs:
+            bad("row-count", "frames", f"stream {stream}: {len(rows)} rows, {msgs} messages on /{stream}/image")
+        wrong = next((i for i, (index, _ts) in enumerate(rows) if index != i), None)
+        if wrong is not None:
+            bad("frame-index", "frames", f"stream {stream}: frame_index {rows[wrong][0]} at position {wrong} "
+                "(must be 0..n-1)", wrong)
+        back = next((i for i in range(1, len(rows)) if rows[i][1] is None or rows[i - 1][1] is None
+                     or rows[i][1] < rows[i - 1][1]), None)
+        if back is not None:
+            bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {back}", back)
+    n_joints, sensors = len(joints.get("timestamp_ns", [])), Counter(imu.get("sensor", []))
+    if "joints" in tables and n_joints != topics["/joints"]:
+        bad("row-count", "joints", f"{n_joints} rows, {topics['/joints']} messages on /joints")
+    for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():
+        if sensors[sensor] != topics[f"/imu/{sensor}"]:
+            bad("row-count", "imu", f"{sensors[sensor]} {sensor} rows, {topics[f'/imu/{sensor}']} messages "
+                f"on /imu/{sensor}")
+    row = tables.get("episode")
+    if row is None or len(tables) < 4:  # a table that does not read is reported above
+        return out
+    if len(row.get("episode", [])) != 1:
+        bad("episode-row", "episode", f"{len(row.get('episode', []))} rows, expected 1")
+        return out
+    actual = {"color_frames": len(per_stream.get("color", [])), "depth_frames": len(per_stream.get("depth", [])),
+              "joint_samples": n_joints, "imu_samples": sum(sensors.values())}
+    for column, n in actual.items():
+        if row.get(column, [n])[0] not in (None, n):
+            bad("episode-row", "episode", f"{column} is {row[column][0]}, the tables hold {n}")
     return out

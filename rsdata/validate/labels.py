@@ -94,8 +94,9 @@ def check_segments(
     return findings
 
 
-def _finding(seg: Segment, severity: str, check: str, message: str, hint: str) -> Finding:
-    return Finding(severity, check, message, seg.source, seg.label_line, seg.episode or None, seg.start, hint)  # type: ignore[arg-type]
+def _finding(seg: Segment, severity: str, check: str, message: str, hint: str, at_range: bool = False) -> Finding:
+    line = seg.line if at_range else seg.label_line  # range problems point at the range line
+    return Finding(severity, check, message, seg.source, line, seg.episode or None, seg.start, hint)  # type: ignore[arg-type]
 
 
 def _commonsense(seg: Segment, command: Command, sense: Commonsense) -> list[Finding]:
@@ -131,10 +132,10 @@ def _ranges(segments: Sequence[Segment], frames: dict[str, EpisodeFrames]) -> li
         first, last = int(ep.numbers[0]), int(ep.numbers[-1])
         if s.end < first or s.start > last:
             out.append(_finding(s, ERROR, "out-of-range", f"range {s.start}, {s.end} holds no frame of the episode "
-                                f"(frames {first}..{last})", "check the episode the file belongs to"))
+                                f"(frames {first}..{last})", "check the episode the file belongs to", at_range=True))
         elif s.start < first or s.end > last:
             out.append(_finding(s, WARNING, "out-of-range", f"range {s.start}, {s.end} runs past the episode's frames "
-                                f"{first}..{last}", f"clip it to {max(s.start, first)}, {min(s.end, last)}"))
+                                f"{first}..{last}", f"clip it to {max(s.start, first)}, {min(s.end, last)}", at_range=True))
     return out
 
 
