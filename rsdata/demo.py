@@ -5,15 +5,23 @@ ROS1 layout (with a dropped frame and IMU), a ROS2 ``.db3`` recording as current
 librealsense writes it, a short video, an RS-RGBD frame folder with its
 ``semantics/`` labels, and the WAM joint log of the bag's take, attached to it.
 Sample files already present are reused, so a second run skips every source.
-Later stages (validation, splits, training) extend the demo.
+
+It then labels the bag's take from an RS-RGBD ``semantics/command.txt`` that
+holds one typo, validates the dataset against the project's ontology, applies
+the fix the finding suggests, and validates again. Later stages (splits,
+training) extend the demo.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rsdata.annotations.attach import annotate
+from rsdata.annotations.records import Finding
 from rsdata.attach import attach_joints
 from rsdata.info import dataset_info
 from rsdata.ingest import IngestReport, ingest
@@ -48,6 +56,67 @@ def write_sample(root: Path, frames: int = FRAMES) -> tuple[list[Path], Path]:
     sources.append(video_folder)
     log = _once(root / WAM_LOG, lambda p: write_wam_json(p, n=frames * 250 // 30))
     return sources, log
+
+
+# The take's labels as an annotator typed them: one misspelt word (line 5) for the validator to catch.
+TAKE_LABELS = """0, 9
+wam move empty
+
+10, 19
+wam grasp plastic_botle
+
+20, 29
+wam hold plastic_bottle
+
+30, 39
+wam pour cold_water from plastic_bottle to centric_mug
+
+40, 45
+wam release plastic_bottle
+"""
+
+
+def write_take_labels(root: Path) -> Path:
+    """The bag take's ``semantics/command.txt`` (rewritten each run, typo included)."""
+    path = root / "labels" / Path(BAG).stem / "semantics" / "command.txt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(TAKE_LABELS)
+    return path
+
+
+def fix_from_hint(path: Path, finding: Finding) -> str | None:
+    """Apply a finding's `did you mean X?` hint to its line; return the corrected line."""
+    wrong = re.search(r"`([^`]+)` is not in the vocabulary", finding.message)
+    right = re.search(r"did you mean `([^`]+)`", finding.hint)
+    if not (wrong and right and finding.line):
+        return None
+    lines = path.read_text().splitlines(keepends=True)
+    lines[finding.line - 1] = lines[finding.line - 1].replace(wrong.group(1), right.group(1))
+    path.write_text("".join(lines))
+    return lines[finding.line - 1].strip()
+
+
+@dataclass
+class LabelStory:
+    """The demo's label round: what validation found, the fix, and what it found after."""
+
+    before: list[Finding]
+    fixed_line: str | None
+    after: list[Finding]
+
+
+def label_and_validate(dataset: Path, sample: Path) -> LabelStory:
+    """Label the take, validate, fix the typo the validator names, validate again."""
+    from rsdata.validate.labels import LABEL_CHECKS
+    from rsdata.validate.run import validate
+
+    labels = write_take_labels(sample)
+    annotate(dataset, [labels], episode=Path(BAG).stem)
+    before = [f for f in validate([dataset], checks=LABEL_CHECKS).findings if f.severity == "error"]
+    fixed = next((line for f in before if f.check == "unknown-word" and (line := fix_from_hint(labels, f))), None)
+    annotate(dataset, [labels], episode=Path(BAG).stem)
+    after = [f for f in validate([dataset], checks=LABEL_CHECKS).findings if f.severity == "error"]
+    return LabelStory(before, fixed, after)
 
 
 def run_demo(workdir: Path, workers: int = 2) -> tuple[IngestReport, str | None, dict[str, Any]]:

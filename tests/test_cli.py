@@ -11,7 +11,7 @@ import pytest
 
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
-COMMANDS = ["ingest", "info", "demo"]
+COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "demo"]
 
 
 def rsdata(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -70,6 +70,8 @@ def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
     kinds = {e["source_kind"]: e for e in info["per_episode"]}
     assert set(kinds) == {"realsense-ros1", "realsense-ros2", "video", "frame_folder"}
     assert kinds["realsense-ros1"]["joint_samples"] > 0  # the WAM log was attached to the bag's episode
+    assert "command.txt:5: `plastic_botle` is not in the vocabulary" in done.stdout
+    assert "fixed: wam grasp plastic_bottle" in done.stdout and "after the fix: no errors" in done.stdout
     again = rsdata("demo", "--out", str(tmp_path / "demo"))
     assert again.returncode == 0 and again.stdout.count("skipped") == 4
 

@@ -35,6 +35,18 @@ def demo_command(
     if note:
         console.print(f"  {note}", highlight=False)
     info_command(out / "dataset", as_json=False)
+    from rsdata.demo import label_and_validate
+
+    story = label_and_validate(out / "dataset", out / "sample")
+    console.print("\n[bold]labels[/]: the take's command.txt, validated against ontology/rsdata.owl")
+    for f in story.before:
+        console.print(f"  [red]{f.check}[/] {Path(f.file or '').name}:{f.line}: {f.message} — {f.hint}", highlight=False)
+    if story.fixed_line:
+        console.print(f"  fixed: [green]{story.fixed_line}[/]", highlight=False)
+    console.print(
+        "  after the fix: " + ("[green]no errors[/]" if not story.after else f"[red]{len(story.after)} error(s)[/]"),
+        highlight=False,
+    )
     console.print(f"\nOpen any {out}/dataset/episodes/*/streams.mcap in Foxglove Studio to see the streams.")
-    if report.failed:
+    if report.failed or story.after:
         raise typer.Exit(1)

@@ -108,9 +108,10 @@ def _records(data: bytes, start: int) -> Any:
             yield pos, op, end, EOFError(f"record runs past the end ({len(data)} bytes)")
             return
         try:
-            yield pos, op, end, _decode(op, data[pos + 9 : end])
+            rec = _decode(op, data[pos + 9 : end])
         except _DAMAGE as exc:
-            yield pos, op, end, exc
+            rec = exc
+        yield pos, op, end, rec
         pos = end
 
 
@@ -136,7 +137,7 @@ class _Scan:
         try:
             data = self.path.read_bytes()
         except OSError as exc:
-            self.add("mcap-magic", 0, f"cannot be read: {exc.strerror or exc}")
+            self.add("mcap-unreadable", 0, f"cannot be read: {exc.strerror or exc}")
             return self.findings
         try:
             footer = self.walk(data)
@@ -166,7 +167,7 @@ class _Scan:
             elif isinstance(rec, MessageIndex):
                 self.message_index(pos, rec, last_chunk)
             elif isinstance(rec, DataEnd):
-                crc = zlib.crc32(data[:pos])
+                crc = zlib.crc32(memoryview(data)[:pos])
                 if rec.data_section_crc not in (0, crc):
                     self.add("mcap-data-crc", pos, f"DataEnd CRC {rec.data_section_crc:#010x}, computed {crc:#010x}")
                 self.data_end = end
@@ -245,7 +246,7 @@ class _Scan:
             return
         if self.data_end is not None and footer.summary_start != self.data_end:
             self.add("mcap-summary", fpos, f"summary_start {footer.summary_start}, DataEnd ends at {self.data_end}")
-        crc = zlib.crc32(data[footer.summary_start : fpos + 25])
+        crc = zlib.crc32(memoryview(data)[footer.summary_start : fpos + 25])
         if footer.summary_crc not in (0, crc):
             self.add("mcap-summary-crc", footer.summary_start,
                      f"summary CRC {footer.summary_crc:#010x} in the Footer, computed {crc:#010x}")

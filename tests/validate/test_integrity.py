@@ -257,3 +257,19 @@ def test_damage_anywhere_never_raises(ds: Path) -> None:
         assert check_mcap(d) and check_row_counts(d) is not None
         path.write_bytes(clean[:offset])
         assert check_mcap(d) and check_row_counts(d) is not None
+
+
+def test_a_labelled_video_dataset_is_clean(tmp_path: Path) -> None:
+    from rsdata.annotations.attach import annotate
+    from rsdata.samples.frame_folder import write_frame_folder
+
+    video = "wam_water_plasticbottle1_glasscup3"
+    ingest([write_frame_folder(tmp_path / "src", video=video, frames=12, width=32, height=24, semantics=False)],
+           tmp_path / "ds")
+    labels = tmp_path / "labels" / video / "semantics" / "command.txt"
+    labels.parent.mkdir(parents=True)
+    labels.write_text("0, 5\nwam grasp plastic_bottle\n6, 11\nwam pour water\n")
+    annotate(tmp_path / "ds", [labels], episode=video)
+    d = Dataset(tmp_path / "ds")
+    assert "segments.parquet" in d.episode(0).entry.files
+    assert check_integrity(d) == []
