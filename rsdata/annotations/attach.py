@@ -207,3 +207,12 @@ def annotate(dataset: Path, files: Sequence[Path], episode: str | None = None, f
             sources = sorted({Path(s.source) for s in segs if Path(s.source).is_file()})
             labelled.append(label_episode_locked(dataset, ep_id, segs, sources=sources))
     return AnnotateReport(tuple(labelled), tuple(findings))
+
+
+def export_labels(dataset: Path, path: Path) -> int:
+    """Write every episode's segments to ``path`` in the canonical, editable form; return how many."""
+    from rsdata.annotations.canonical import write_canonical
+
+    by_episode = {ep.id: segments_of(ep) for ep in Dataset(dataset)}
+    write_canonical(path, {k: v for k, v in by_episode.items() if v})
+    return sum(len(v) for v in by_episode.values())

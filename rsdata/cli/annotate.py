@@ -18,19 +18,30 @@ def register(app: typer.Typer) -> None:
         help=(
             "Attach or replace (type by type) the labels of a dataset's episodes from annotation files: RS-RGBD "
             "semantics/*.txt or folders, IIT-V2C, or rsdata's canonical label file.\n\n"
-            "Example: rsdata annotate my_dataset raw/wam_grasp_pour/wam_water_plasticbottle1_glasscup3/semantics"
+            "Example: rsdata annotate my_dataset raw/wam_grasp_pour/wam_water_plasticbottle1_glasscup3/semantics\n\n"
+            "Edit labels as text: rsdata annotate my_dataset --export labels.tsv, edit, rsdata annotate my_dataset labels.tsv"
         ),
     )(annotate_command)
 
 
 def annotate_command(
     dataset: Path = typer.Argument(..., help="Dataset folder."),
-    files: list[Path] = typer.Argument(..., help="Annotation files or semantics/ folders."),
+    files: list[Path] = typer.Argument(None, help="Annotation files or semantics/ folders."),
     episode: str = typer.Option(None, "--episode", help="Episode the labels belong to (default: named by the files)."),
     fmt: str = typer.Option("auto", "--format", help="auto, rs-rgbd, iit-v2c or canonical."),
+    export: Path = typer.Option(None, "--export", help="Write the dataset's labels to this canonical text file."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
-    from rsdata.annotations.attach import annotate
+    from rsdata.annotations.attach import annotate, export_labels
+    from rsdata.cli.app import fail
+
+    if export is not None:
+        if files:
+            fail("give label files to attach, or --export, not both", 2)
+        typer.echo(f"wrote {export_labels(dataset, export)} segments to {export}")
+        return
+    if not files:
+        fail("no label files given (or use --export FILE)", 2)
 
     report = annotate(dataset, files, episode, fmt)
     if as_json:

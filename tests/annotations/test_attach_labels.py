@@ -93,3 +93,16 @@ def test_annotate_cli_json(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["labelled"][0]["labelled_frames"] == 4
+
+
+def test_labels_export_edit_and_annotate_back(tmp_path: Path) -> None:
+    video = write_frame_folder(tmp_path / "raw", video=VIDEO, frames=12, width=32, height=24)
+    ingest([video], tmp_path / "ds")
+    out = tmp_path / "labels.tsv"
+    done = subprocess.run([sys.executable, "-m", "rsdata", "annotate", str(tmp_path / "ds"), "--export", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    out.write_text(out.read_text().replace("wam move empty", "wam hold plastic_bottle"))
+    assert annotate(tmp_path / "ds", [out]).findings == ()
+    rows = Dataset(tmp_path / "ds").episode(VIDEO).stream_frames("color")
+    assert rows.loc[0, "command"] == "wam hold plastic_bottle"
