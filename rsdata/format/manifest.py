@@ -57,6 +57,8 @@ class Manifest:
     created: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
     updated: str = ""
     episodes: list[EpisodeEntry] = field(default_factory=list)
+    # Named splits: name -> {"episodes": [...], "rules": rules file, "rules_sha256": ...}; written by `rsdata splits`.
+    splits: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def get(self, episode: str) -> EpisodeEntry | None:
         """The entry of ``episode`` or ``None``."""
@@ -130,6 +132,7 @@ def read_manifest(dataset: Path) -> Manifest:
         created=raw.get("created", ""),
         updated=raw.get("updated", ""),
         episodes=episodes,
+        splits=dict(raw.get("splits", {})),
     )
 
 
