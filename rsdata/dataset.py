@@ -10,7 +10,7 @@ keyframe (H.264), never the whole file.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -202,25 +202,53 @@ class Episode:
         """Colour frames ``start..stop-1`` (one frame if ``stop`` is None) as ``(n, H, W, 3)`` RGB."""
         stop = start + 1 if stop is None else stop
         self._check_range(stream, "color", start, stop)
+        return self.color_at(range(start, stop), stream)
+
+    def color_at(self, indices: Sequence[int], stream: str = COLOR, reduce: int = 1) -> np.ndarray:
+        """Colour frames at ``indices`` (any order, repeats allowed) as ``(n, H, W, 3)`` RGB.
+
+        The MCAP range spanning them is read once; JPEG/PNG frames not asked for are
+        not decoded. ``reduce`` (1, 2, 4, 8) decodes JPEG at 1/reduce size, much
+        faster when the caller shrinks the frames anyway.
+        """
+        wanted = sorted(set(int(i) for i in indices))
+        if not wanted:
+            raise DatasetError("no frame indices given", self.dir)
+        self._check_range(stream, "color", wanted[0], wanted[-1] + 1)
         codec = self.info["color_codec"]
+        decoded: dict[int, np.ndarray] = {}
         if codec == "h264":
-            rows = self.stream_frames(stream)
-            key = int(rows.at[start, "keyframe_index"])
-            packets = [data for _i, data in self._messages(stream, key, stop - 1)]
-            payloads = [mcap_streams.decode_color_payload(p, codec) for p in packets]
-            decoded = list(codecs.decode_h264(payloads, where=f"{stream} frame {key}"))[start - key :]
-            return np.stack(decoded[: stop - start])
-        images = [
-            codecs.decode_still(mcap_streams.decode_color_payload(data, codec), where=f"{stream} frame {i}")
-            for i, data in self._messages(stream, start, stop - 1)
-        ]
-        return np.stack(images)
+            key = int(self.stream_frames(stream).at[wanted[0], "keyframe_index"])
+            payloads = [mcap_streams.decode_color_payload(p, codec) for _i, p in self._messages(stream, key, wanted[-1])]
+            frames = codecs.decode_h264(payloads, where=f"{stream} frame {key}")
+            want = set(wanted)
+            for i, image in enumerate(frames, start=key):
+                if i > wanted[-1]:
+                    break
+                if i in want:
+                    decoded[i] = image if reduce == 1 else codecs.shrink(image, reduce)
+        else:
+            want = set(wanted)
+            for i, data in self._messages(stream, wanted[0], wanted[-1]):
+                if i in want:
+                    payload = mcap_streams.decode_color_payload(data, codec)
+                    decoded[i] = codecs.decode_still(payload, where=f"{stream} frame {i}", reduce=reduce)
+        return np.stack([decoded[int(i)] for i in indices])
 
     def depth(self, start: int, stop: int | None = None, stream: str = DEPTH) -> np.ndarray:
         """Depth frames ``start..stop-1`` as ``(n, H, W)`` uint16 device units (× depth_scale = metres)."""
         stop = start + 1 if stop is None else stop
-        self._check_range(stream, "depth", start, stop)
-        return np.stack([mcap_streams.decode_raw_image(data) for _i, data in self._messages(stream, start, stop - 1)])
+        return self.depth_at(range(start, stop), stream)
+
+    def depth_at(self, indices: Sequence[int], stream: str = DEPTH) -> np.ndarray:
+        """Depth frames at ``indices`` as ``(n, H, W)`` uint16 device units, reading their MCAP range once."""
+        wanted = sorted(set(int(i) for i in indices))
+        if not wanted:
+            raise DatasetError("no frame indices given", self.dir)
+        self._check_range(stream, "depth", wanted[0], wanted[-1] + 1)
+        want = set(wanted)
+        decoded = {i: mcap_streams.decode_raw_image(d) for i, d in self._messages(stream, wanted[0], wanted[-1]) if i in want}
+        return np.stack([decoded[int(i)] for i in indices])
 
     def joints(self) -> JointTrajectory | None:
         """The arm trajectory attached to this episode, if any."""

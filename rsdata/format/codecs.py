@@ -47,12 +47,22 @@ def encode_still(rgb: np.ndarray, codec: str, quality: int = DEFAULT_JPEG_QUALIT
     return buf.tobytes()
 
 
-def decode_still(data: bytes, where: str = "") -> np.ndarray:
-    """Decode JPEG/PNG bytes to an RGB (or single-channel) array."""
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+_REDUCED = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+def decode_still(data: bytes, where: str = "", reduce: int = 1) -> np.ndarray:
+    """Decode JPEG/PNG bytes to an RGB (or single-channel) array, optionally at 1/``reduce`` size."""
+    flag = _REDUCED.get(reduce, cv2.IMREAD_UNCHANGED) if reduce != 1 else cv2.IMREAD_UNCHANGED
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if image is None:
         raise DatasetError("colour frame does not decode", where=where or None)
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if image.ndim == 3 else image
+
+
+def shrink(image: np.ndarray, factor: int) -> np.ndarray:
+    """Downscale by an integer factor (area interpolation), as reduced JPEG decoding does."""
+    h, w = image.shape[:2]
+    return cv2.resize(image, (w // factor, h // factor), interpolation=cv2.INTER_AREA)
 
 
 class H264Encoder:
