@@ -177,26 +177,54 @@ class AnnotateReport:
     findings: tuple[Finding, ...]
 
 
-def annotate(dataset: Path, files: Sequence[Path], episode: str | None = None, fmt: str = "auto") -> AnnotateReport:
-    """Attach (or replace, type by type) the labels in ``files`` to the dataset's episodes.
+def _usable(parsed: ParseResult) -> tuple[list[Segment], list[Finding]]:
+    """Segments fit to apply: those a duplicate/overlap finding names are left out, not merged."""
+    from rsdata.annotations.rs_rgbd import find_overlaps
+
+    groups: dict[tuple[str, str, str], list[Segment]] = {}
+    for s in parsed.segments:
+        groups.setdefault((s.episode, s.type, s.source), []).append(s)
+    clashes = [f for (ep, _t, src), segs in groups.items() for f in find_overlaps(segs, src, ep)]
+    already = {(f.file, f.line, f.check) for f in parsed.findings}
+    new = [f for f in clashes if (f.file, f.line, f.check) not in already]
+    bad = {(f.file, f.line) for f in [*parsed.findings, *clashes] if f.check in ("overlap", "duplicate-range")}
+    return [s for s in parsed.segments if (s.source, s.line) not in bad], new
+
+
+def annotate(
+    dataset: Path, files: Sequence[Path], episode: str | None = None, fmt: str = "auto", replace_all: bool = False
+) -> AnnotateReport:
+    """Attach (or replace) the labels in ``files`` to the dataset's episodes.
 
     Segments go to the episode they name (RS-RGBD: the video folder; IIT-V2C: the
-    video id; canonical: its episode column) unless ``episode`` is given. Records
-    with errors are left out and returned as findings; good ones are applied.
+    video id; canonical: its episode column) unless ``episode`` is given (then the
+    files must name one episode). An RS-RGBD file replaces the segments of its own
+    type (``command.txt`` the commands); a canonical file is a full snapshot and
+    replaces every type of each episode it names; ``replace_all`` also clears the
+    episodes it does not name. Records with errors, overlapping or repeated
+    ranges are left out and returned as findings; the good ones are applied.
     """
-    from rsdata.annotations.read import read_annotations
+    from rsdata.annotations.read import detect_format, read_annotations
     from rsdata.commit import dataset_lock
 
     results = [read_annotations(Path(f), fmt, episode) for f in files]
     parsed = ParseResult.merge(results)
-    findings = list(parsed.findings)
+    segments, clashes = _usable(parsed)
+    findings = [*parsed.findings, *clashes]
+    named = {sanitize_episode_id(s.episode) for s in parsed.segments if s.episode}
+    if episode is not None and len(named - {episode}) > 1:
+        raise DatasetError(f"--episode {episode}: the files hold labels of {len(named)} episodes "
+                           f"({', '.join(sorted(named)[:5])}…); give one episode's labels", Path(files[0]))
+    snapshot = replace_all or any((fmt if fmt != "auto" else detect_format(Path(f))) == "canonical" for f in files)
     by_episode: dict[str, list[Segment]] = {}
-    for s in parsed.segments:
+    for s in segments:
         by_episode.setdefault(episode or sanitize_episode_id(s.episode), []).append(s)
     Dataset(dataset)  # a missing dataset is an error before locking
     labelled = []
     with dataset_lock(dataset):
-        known = set(Dataset(dataset).episode_ids)
+        known = Dataset(dataset).episode_ids
+        if replace_all:
+            by_episode.update({ep: [] for ep in known if ep not in by_episode})
         for ep_id, segs in by_episode.items():
             if ep_id not in known:
                 findings.append(
@@ -205,7 +233,9 @@ def annotate(dataset: Path, files: Sequence[Path], episode: str | None = None, f
                 )
                 continue
             sources = sorted({Path(s.source) for s in segs if Path(s.source).is_file()})
-            labelled.append(label_episode_locked(dataset, ep_id, segs, sources=sources))
+            every_type = snapshot and (replace_all or bool(segs))
+            types = {s.type for s in segments_of(Dataset(dataset).episode(ep_id))} | {s.type for s in segs} if every_type else None
+            labelled.append(label_episode_locked(dataset, ep_id, segs, replace_types=types, sources=sources))
     return AnnotateReport(tuple(labelled), tuple(findings))
 
 

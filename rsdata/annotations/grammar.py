@@ -150,7 +150,7 @@ def analyze_command(text: str, vocab: Vocabulary) -> tuple[Command | None, list[
         if t.word in known or t.word in vocab.missing:  # a command word this ontology names nothing for
             hint = "the ontology names no concept for it: extend the ontology or use ontology/rsdata.owl"
         else:
-            close = difflib.get_close_matches(t.word, known, n=1, cutoff=0.6)
+            close = difflib.get_close_matches(t.word, known, n=1, cutoff=0.75)
             hint = f"did you mean `{close[0]}`?" if close else ""
         bad("unknown-word", f"`{t.word}` is not in the vocabulary", t, hint)
     marks = [(t, v) for t in toks for v, words in g.versions.items() if t.word in words]
@@ -284,9 +284,12 @@ def check_commands(segments: Iterable[Segment], vocab: Vocabulary, types: Iterab
     """Grammar findings for every alternative of the ``types`` segments, at their file and line; one release
     per file; with ``manipulator_of(episode)`` (e.g. ``rs_rgbd.episode_manipulator``) the manipulator too."""
     wanted, first_version, findings = set(types), dict[str, tuple[str, int]](), list[Finding]()
+    parsed: dict[str, tuple[Command | None, list[Problem]]] = {}  # datasets repeat the same few labels
     for seg in (s for s in segments if s.type in wanted):
         for alt in seg.alternatives:
-            command, problems = analyze_command(alt, vocab)
+            if alt not in parsed:
+                parsed[alt] = analyze_command(alt, vocab)
+            command, problems = parsed[alt][0], list(parsed[alt][1])
             expected = manipulator_of(seg.episode) if manipulator_of and command else None
             if command and expected and (wrong := check_manipulator(command, expected)):
                 problems.append(wrong)

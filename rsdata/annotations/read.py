@@ -12,7 +12,7 @@ from pathlib import Path
 
 from rsdata.annotations.canonical import read_canonical
 from rsdata.annotations.iit_v2c import parse_iit_v2c
-from rsdata.annotations.records import ParseResult
+from rsdata.annotations.records import ERROR, Finding, ParseResult
 from rsdata.annotations.rs_rgbd import parse_rs_rgbd, parse_semantics
 from rsdata.errors import SourceError
 
@@ -30,6 +30,7 @@ def detect_format(path: Path) -> str:
     except OSError as exc:
         raise SourceError(f"cannot read annotation file: {exc.strerror}", path) from None
     lines = [ln for ln in head.splitlines() if ln.strip()]
+    head = head.removeprefix("\ufeff")
     if head.startswith("# rsdata labels") or (lines and lines[0].count("\t") >= 4):
         return "canonical"
     if len(lines) >= 2 and _CLIP_ID.match(lines[0].strip()) and _SPACED_RANGE.match(lines[1]):
@@ -43,6 +44,9 @@ def read_annotations(path: Path, fmt: str = "auto", episode: str | None = None) 
         raise SourceError("no such annotation file or folder", path)
     fmt = detect_format(path) if fmt == "auto" else fmt
     if fmt == "rs-rgbd":
+        if path.is_dir() and not any(path.glob("*.txt")) and not any((path / "semantics").glob("*.txt")):
+            return ParseResult((), (Finding(ERROR, "no-labels", "folder holds no annotation files (*.txt, semantics/*.txt)",
+                                             str(path), None, hint="give a semantics/ folder, a label file, or a dataset"),))
         return parse_semantics(path, episode) if path.is_dir() else parse_rs_rgbd(path, episode)
     if fmt == "iit-v2c":
         return parse_iit_v2c(path)

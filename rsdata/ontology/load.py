@@ -14,7 +14,7 @@ import threading
 import types
 import urllib.parse
 import xml.etree.ElementTree as ET
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -203,14 +203,24 @@ def _tops(cls: ThingClass) -> set[str]:
     return names if (names := {a.name for a in cls.ancestors()}) & {"DomainThing", "DomainAction"} else set()
 
 
-def _category(entity: object, word: str) -> str:
-    """Category from where the class sits under the RS-RGBD tops, else the doc's category."""
+def _pourable(classes: Iterable[ThingClass]) -> set[str]:
+    """Classes a defined ``PourableFood ≡ A ⊔ B …`` names (ours: FluidFood ⊔ Pasta)."""
+    return {c.name for k in classes if k.name == "PourableFood" for c in _fillers(k)} - {"PourableFood"}
+
+
+def _category(entity: object, word: str, pourable: set[str] = frozenset()) -> str:  # type: ignore[assignment]
+    """Category from where the class sits under the RS-RGBD tops, else the doc's category.
+
+    FLUID is what a pour moves: FluidFood, and the PourableFood solids (pasta) of ours.
+    """
     if not isinstance(entity, ThingClass):
         return RELATION
     names = _tops(entity)
+    if names & pourable and "DomainAction" not in names:
+        names = names | {"FluidFood"}
     if names:
         for marks, category in (({"NoAction", "NullEntity"}, NULL), ({"DomainAction"}, ACTION),
-                                ({"Operator"}, MANIPULATOR), ({"FluidFood"}, FLUID)):
+                                ({"Operator"}, MANIPULATOR), ({"FluidFood", "PourableFood"}, FLUID)):
             if names & marks:
                 return category
         return OBJECT
@@ -220,6 +230,7 @@ def _category(entity: object, word: str) -> str:
 def _build_vocabulary(onto: Ontology, source: str) -> tuple[Vocabulary, dict[str, object]]:
     """The vocabulary, and word -> entity for the commonsense."""
     classes, props = _entities(onto)
+    pourable = _pourable(classes)
     words: dict[str, str] = {}
     aliases: dict[str, str] = {}
     named: dict[str, object] = {}
@@ -235,7 +246,7 @@ def _build_vocabulary(onto: Ontology, source: str) -> tuple[Vocabulary, dict[str
             if ALIASES.get(word) in entity_words:
                 aliases[word] = ALIASES[word]
             else:
-                words[word] = _category(entity, word)
+                words[word] = _category(entity, word, pourable)
                 named[word] = entity
     missing = tuple(w for w in EXPECTED if w not in words and w not in aliases)
     for word in GRAMMAR_WORDS:  # the grammar still needs them: the doc's words, reported as missing

@@ -150,7 +150,7 @@ def test_vocabulary_of_ours_has_every_command_word() -> None:
     expected = {"wam": MANIPULATOR, "human": MANIPULATOR, "plastic_bottle": OBJECT, "cold_water": FLUID,
                 "water": FLUID, "milk": FLUID, "empty_move": ACTION, "move": ACTION, "pour": ACTION,
                 "empty": NULL, "none": NULL, "from": RELATION, "to": RELATION, "with": RELATION,
-                "cereal_flake": FLUID, "oil_bottle": OBJECT, "pasta": OBJECT, "rice": FLUID}
+                "cereal_flake": FLUID, "oil_bottle": OBJECT, "pasta": FLUID, "rice": FLUID}  # pasta: a PourableFood
     assert {w: vocab.category(w) for w in expected} == expected
     assert vocab.canonical("wamarm") == "wam" and vocab.canonical("humanhand") == "human"
     assert vocab.concepts["plastic_bottle"] == "PlasticBottle" and vocab.concepts["wam"] == "WAMArm"

@@ -1,0 +1,84 @@
+"""``rsdata splits {train,stream,unknown,complex,all} DATASET [--rules FILE] [--check] [--json] [--write/--no-write]``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from rsdata.errors import ProfileError
+
+if TYPE_CHECKING:
+    from rsdata.annotations.records import Finding
+    from rsdata.splits.assign import Assignment
+
+HELP = (
+    "Compute the thesis's splits (train, stream, unknown, complex) from episode metadata, labels and "
+    "declarative rules, store them in the manifest, and print videos and images per split and manipulator. "
+    "SPLIT is a split of the rules or `all`; every split is computed and written either way.\n\n"
+    "--check runs the leakage checks (an episode in two splits, an episode in no split, an unknown-split "
+    "object in train) and exits 1 on a leak, 0 when clean.\n\n"
+    "Example: rsdata splits all my_dataset --check\n\n"
+    "Example: rsdata splits unknown my_dataset --rules my_rules.toml --no-write --json"
+)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command("splits", help=HELP)(splits_command)
+
+
+def splits_command(
+    split: str = typer.Argument(..., help="train, stream, unknown, complex (a split of the rules) or all."),
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    rules: Path = typer.Option(None, "--rules", help="Rules file (default: the shipped splits/rules.toml)."),
+    check: bool = typer.Option(False, "--check", help="Run the leakage checks; exit 1 on a leak."),
+    as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
+    write: bool = typer.Option(True, "--write/--no-write", help="Store the splits in the dataset's manifest."),
+) -> None:
+    from rsdata.splits.api import compute_splits, write_splits
+    from rsdata.splits.leaks import check_leaks
+    from rsdata.splits.report import report_json, split_rows
+    from rsdata.splits.rules import load_rules
+
+    loaded = load_rules(rules)
+    if split != "all" and split not in loaded.splits:
+        raise ProfileError(f"no split `{split}` in the rules (splits: {', '.join(loaded.splits)}, or all)",
+                           loaded.path)
+    assignment = compute_splits(dataset, loaded)
+    if write:
+        write_splits(dataset, assignment)
+    findings = check_leaks(assignment) if check else None
+    only = None if split == "all" else split
+    if as_json:
+        data = report_json(assignment, findings, only)
+        data["written"] = write
+        typer.echo(json.dumps(data, indent=2))
+    else:
+        _print(assignment, split_rows(assignment, only), findings, write, only)
+    if findings:
+        raise typer.Exit(1)
+
+
+def _print(assignment: Assignment, rows: list[dict[str, Any]], findings: list[Finding] | None, written: bool,
+           only: str | None) -> None:
+    console = Console()
+    title = f"splits of {assignment.dataset} by {assignment.rules.path}"
+    table = Table("split", "manipulator", "videos", "images", title=title)
+    for row in rows:
+        table.add_row(row["split"], row["manipulator"], str(row["videos"]), str(row["images"]))
+    console.print(table)
+    if only is not None:
+        console.print(f"{only}: " + (", ".join(assignment.splits[only]) or "no episode"), highlight=False)
+    console.print("stored in manifest.json" if written else "not stored (--no-write)", highlight=False)
+    if findings is None:
+        return
+    for f in findings:
+        console.print(f"[red]leak:[/] {escape(str(f))}", highlight=False, soft_wrap=True)
+    if not findings:
+        console.print("[green]no leaks[/]")
