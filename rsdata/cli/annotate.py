@@ -30,10 +30,14 @@ def annotate_command(
     episode: str = typer.Option(None, "--episode", help="Episode the labels belong to (default: named by the files)."),
     fmt: str = typer.Option("auto", "--format", help="auto, rs-rgbd, iit-v2c or canonical."),
     export: Path = typer.Option(None, "--export", help="Write the dataset's labels to this canonical text file."),
+    replace_all: bool = typer.Option(
+        False, "--replace-all", help="The files are the complete label set: episodes they do not name lose their labels."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
 ) -> None:
     from rsdata.annotations.attach import annotate, export_labels
     from rsdata.cli.app import fail
+    from rsdata.errors import RsdataError
 
     if export is not None:
         if files:
@@ -43,7 +47,10 @@ def annotate_command(
     if not files:
         fail("no label files given (or use --export FILE)", 2)
 
-    report = annotate(dataset, files, episode, fmt)
+    try:
+        report = annotate(dataset, files, episode, fmt, replace_all)
+    except RsdataError as exc:  # unusable input: nothing was written
+        fail(str(exc), 2)
     if as_json:
         typer.echo(json.dumps({"labelled": [asdict(r) for r in report.labelled],
                                "findings": [asdict(f) for f in report.findings]}, indent=2))
@@ -54,5 +61,8 @@ def annotate_command(
                           highlight=False)
         for f in report.findings:
             console.print(f"{escape(str(f.file))}:{f.line}: [red]{f.severity}[/] {f.check}: {escape(f.message)}", highlight=False, soft_wrap=True)
+        if report.findings:
+            console.print(f"{len(report.findings)} record(s) were left out; the rest were applied. "
+                          "Run `rsdata validate` to check the labels against the ontology.", highlight=False)
     if report.findings:
         raise typer.Exit(1)

@@ -17,6 +17,10 @@ def register(app: typer.Typer) -> None:
         help=(
             "Check labels against the ontology's vocabulary, grammar and commonsense, and a dataset's integrity.\n\n"
             "PATH is a dataset or an annotation file/folder. Exit 0: clean; 1: findings; 2: unusable input.\n\n"
+            "Checks: format (file structure), vocabulary (unknown-word), grammar (argument-order, wrong-category, "
+            "mixed-versions, …), manipulator (wrong-manipulator), segments (overlap, duplicate-range, out-of-range), "
+            "coverage (unlabelled), commonsense, integrity (mcap-*, manifest-*, row-count, …), and with --reason "
+            "reasoning (the ontology's consistency with HermiT). --checks takes family or finding names.\n\n"
             "Example: rsdata validate my_dataset --ontology ontology/rsdata.owl --fail-on warn"
         ),
     )(validate_command)
@@ -36,7 +40,9 @@ def validate_command(
 
     if fail_on not in ("error", "warn"):
         fail(f"--fail-on must be error or warn, not {fail_on!r}", 2)
-    chosen = [c.strip() for c in checks.split(",")] if checks else list(CHECKS)
+    from rsdata.validate.labels import FAMILY_OF
+
+    chosen = [FAMILY_OF.get(c.strip(), c.strip()) for c in checks.split(",")] if checks else list(CHECKS)
     if reason and "reasoning" not in chosen:
         chosen.append("reasoning")
     unknown = [c for c in chosen if c not in (*CHECKS, *OPTIONAL_CHECKS)]
@@ -47,6 +53,9 @@ def validate_command(
     except RsdataError as exc:  # unusable input: a missing dataset, an ontology that does not load
         if state["debug"]:
             raise
+        if as_json:
+            typer.echo(json.dumps({"error": str(exc)}))
+            raise typer.Exit(2) from None
         fail(str(exc), 2)
     if as_json:
         typer.echo(json.dumps(report.as_dict(), indent=2))
@@ -55,12 +64,16 @@ def validate_command(
     raise typer.Exit(report.exit_code(fail_on))
 
 
+LIMIT = 200  # findings printed as text; --json has them all
+
+
 def _print(report: object) -> None:
     from rsdata.validate.run import Report
 
     assert isinstance(report, Report)
     console = Console()
-    for f in report.findings:
+    shown = report.findings[:LIMIT]
+    for f in shown:
         place = f.file or (f"episode {f.episode}" if f.episode else "")
         if f.file and f.line:
             place = f"{f.file}:{f.line}"
@@ -74,6 +87,12 @@ def _print(report: object) -> None:
         )
         if f.hint:
             console.print(f"    [dim]hint: {escape(f.hint)}[/]", highlight=False, soft_wrap=True)
+    if len(report.findings) > LIMIT:
+        from collections import Counter
+
+        rest = Counter(f.check for f in report.findings[LIMIT:])
+        console.print(f"… and {len(report.findings) - LIMIT} more ({', '.join(f'{n} {c}' for c, n in rest.most_common())}); "
+                      "--json lists all", highlight=False)
     c = report.counts
     looked = ", ".join(f"{v} {k}" for k, v in c.items() if v)
     verdict = "[green]clean[/]" if not report.findings else f"[red]{len(report.errors)} error(s)[/], [yellow]{len(report.warnings)} warning(s)[/]"

@@ -22,12 +22,17 @@ def vocab_command(
     ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
     as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
 ) -> None:
+    from rsdata.cli.app import fail
+    from rsdata.errors import RsdataError
     from rsdata.ontology.load import vocabulary
     from rsdata.ontology.vocabulary import CATEGORIES
     from rsdata.validate.run import default_ontology
 
     path = ontology or default_ontology()
-    vocab = vocabulary(path)
+    try:
+        vocab = vocabulary(path)
+    except RsdataError as exc:  # an ontology that does not load is unusable input, as for validate
+        fail(str(exc), 2)
     data = {
         "ontology": str(path),
         "words": {c: sorted(vocab.of(c)) for c in CATEGORIES},

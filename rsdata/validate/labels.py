@@ -6,6 +6,7 @@ the ``segments`` table), the episode and the first frame, and carries a fix hint
 
 from __future__ import annotations
 
+import difflib
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ from rsdata.annotations.grammar import Command, analyze_command, check_commands
 from rsdata.annotations.records import ERROR, WARNING, Finding, Problem, Segment
 from rsdata.annotations.rs_rgbd import episode_manipulator, find_overlaps
 from rsdata.ontology.load import Commonsense
-from rsdata.ontology.vocabulary import Vocabulary
+from rsdata.ontology.vocabulary import ACTION, NULL, Vocabulary
 
 LABEL_CHECKS = ("vocabulary", "grammar", "manipulator", "segments", "coverage", "commonsense")
 COMMAND_TYPES = ("command",)
@@ -25,12 +26,20 @@ GRASPING = ("grasp", "hold", "release")  # actions whose object the manipulator 
 
 
 def family(check: str) -> str:
-    """The ``--checks`` family of a grammar problem name."""
-    if check == "unknown-word":
-        return "vocabulary"
-    if check == "wrong-manipulator":
-        return "manipulator"
-    return "grammar"
+    """The ``--checks`` family a finding's check name belongs to."""
+    return FAMILY_OF.get(check, "grammar")
+
+
+FAMILY_OF = {
+    "unknown-word": "vocabulary",
+    "wrong-manipulator": "manipulator",
+    "overlap": "segments",
+    "duplicate-range": "segments",
+    "out-of-range": "segments",
+    "unlabelled": "coverage",
+    "commonsense": "commonsense",
+    "vocabulary": "vocabulary",
+}
 
 
 @dataclass(frozen=True)
@@ -42,16 +51,19 @@ class EpisodeFrames:
     labelled: np.ndarray  # bool: the frame has a command
 
 
-def vocabulary_findings(vocab: Vocabulary, ontology: str) -> list[Finding]:
-    """What the ontology lacks for the command language (one finding, not a crash)."""
-    if not vocab.missing:
+def vocabulary_findings(vocab: Vocabulary, ontology: str, segments: Sequence[Segment]) -> list[Finding]:
+    """What the ontology lacks for the words the labels use (one finding, not a crash)."""
+    used = {w for s in segments for alt in (s.alternatives or (s.text,)) for w in alt.split()}
+    lacking = [w for w in vocab.missing if w in used]
+    if not lacking:
         return []
     return [
         Finding(
             WARNING, "vocabulary",
-            f"the ontology names no concept for {len(vocab.missing)} command word(s): {', '.join(vocab.missing)}",
+            f"the ontology names no concept for {len(lacking)} word(s) the labels use: {', '.join(lacking)}",
             ontology, None,
-            hint="labels using these words are reported as unknown; extend the ontology or use ontology/rsdata.owl",
+            hint="these words cannot be tied to ontology concepts (entities among them are reported as unknown "
+            "words); extend the ontology or validate against ontology/rsdata.owl",
         )
     ]
 
@@ -73,7 +85,11 @@ def check_segments(
     checks: Iterable[str],
     frames: dict[str, EpisodeFrames] | None = None,
 ) -> list[Finding]:
-    """Run the label ``checks`` over ``segments`` (from files or a dataset's ``segments`` table)."""
+    """Run the label ``checks`` over ``segments`` (from files or a dataset's ``segments`` table).
+
+    ``frames`` (a dataset's) enables the range and coverage checks; without it the
+    segments come from files whose parser already reported overlaps.
+    """
     wanted = set(checks)
     findings: list[Finding] = []
     if wanted & {"vocabulary", "grammar", "manipulator"}:
@@ -87,10 +103,12 @@ def check_segments(
                 command, _problems = parse(alt)
                 if command is not None:
                     findings += _commonsense(seg, command, sense)
+    if wanted & {"vocabulary", "grammar"}:
+        findings += [f for f in _other_labels(segments, vocab) if family(f.check) in wanted]
     if "segments" in wanted:
-        findings += _ranges(segments, frames or {})
+        findings += _ranges(segments, frames or {}, overlaps=frames is not None)
     if "coverage" in wanted and frames:
-        findings += _coverage(frames.values())
+        findings += _coverage(frames.values(), segments)
     return findings
 
 
@@ -117,13 +135,34 @@ def _commonsense(seg: Segment, command: Command, sense: Commonsense) -> list[Fin
     return out
 
 
-def _ranges(segments: Sequence[Segment], frames: dict[str, EpisodeFrames]) -> list[Finding]:
+def _other_labels(segments: Sequence[Segment], vocab: Vocabulary) -> list[Finding]:
+    """``action`` labels must be action words; ``kb`` triples must name known entities."""
+    out = []
+    for s in segments:
+        if s.type == "action":
+            for alt in s.alternatives or (s.text,):
+                if vocab.category(alt) not in (ACTION, NULL) and alt != "none":
+                    close = difflib.get_close_matches(alt, sorted(vocab.of(ACTION)), n=1, cutoff=0.75)
+                    out.append(_finding(s, ERROR, "unknown-word", f"action label `{alt}` is not an action word",
+                                        f"did you mean `{close[0]}`?" if close else
+                                        f"actions: {', '.join(sorted(vocab.of(ACTION)))}"))
+        elif s.type == "kb":
+            for alt in s.alternatives or (s.text,):
+                parts = alt.split()
+                for word in (parts[0], parts[-1]) if len(parts) == 3 else ():
+                    if word not in vocab and word not in vocab.concepts.values():
+                        out.append(_finding(s, ERROR, "unknown-word", f"kb triple `{alt}` names `{word}`, not in the vocabulary",
+                                            "a triple is `entity relation entity` with command words"))
+    return out
+
+
+def _ranges(segments: Sequence[Segment], frames: dict[str, EpisodeFrames], overlaps: bool) -> list[Finding]:
     """Overlapping and duplicate ranges per episode and type; ranges outside the episode's frames."""
     out: list[Finding] = []
     groups: dict[tuple[str, str, str], list[Segment]] = defaultdict(list)
     for s in segments:
         groups[(s.episode, s.type, s.source)].append(s)
-    for (episode, _type, source), segs in groups.items():
+    for (episode, _type, source), segs in groups.items() if overlaps else ():
         out += find_overlaps(segs, source, episode)
     for s in segments:
         ep = frames.get(s.episode)
@@ -131,23 +170,31 @@ def _ranges(segments: Sequence[Segment], frames: dict[str, EpisodeFrames]) -> li
             continue
         first, last = int(ep.numbers[0]), int(ep.numbers[-1])
         if s.end < first or s.start > last:
-            out.append(_finding(s, ERROR, "out-of-range", f"range {s.start}, {s.end} holds no frame of the episode "
-                                f"(frames {first}..{last})", "check the episode the file belongs to", at_range=True))
+            out.append(_finding(s, ERROR, "out-of-range", f"range {s.start}, {s.end} holds no frame of episode "
+                                f"{s.episode}, whose frame numbers run {first}..{last}",
+                                "ranges are the source's frame numbers (frame_counter in `rsdata info --json`); "
+                                "check the numbering, or the episode the file belongs to", at_range=True))
         elif s.start < first or s.end > last:
             out.append(_finding(s, WARNING, "out-of-range", f"range {s.start}, {s.end} runs past the episode's frames "
                                 f"{first}..{last}", f"clip it to {max(s.start, first)}, {min(s.end, last)}", at_range=True))
     return out
 
 
-def _coverage(episodes: Iterable[EpisodeFrames]) -> list[Finding]:
+def _coverage(episodes: Iterable[EpisodeFrames], segments: Sequence[Segment]) -> list[Finding]:
     """Frames without a command label, as ranges of frame numbers."""
     out = []
+    commands = defaultdict(int)
+    for s in segments:
+        commands[s.episode] += s.type in COMMAND_TYPES
     for ep in episodes:
         missing = ep.numbers[~ep.labelled]
         if len(missing) == 0:
             continue
         if len(missing) == len(ep.numbers):
-            out.append(Finding(WARNING, "unlabelled", f"episode {ep.episode} has no labels", None, None, ep.episode,
+            message = (f"none of the {commands[ep.episode]} command segments of episode {ep.episode} covers its frames "
+                       f"(frame numbers {ep.numbers[0]}..{ep.numbers[-1]})" if commands[ep.episode]
+                       else f"episode {ep.episode} has no command labels")
+            out.append(Finding(WARNING, "unlabelled", message, None, None, ep.episode,
                                hint=f"rsdata annotate DATASET LABELS --episode {ep.episode}"))
             continue
         runs = _runs(missing)

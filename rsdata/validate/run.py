@@ -94,10 +94,10 @@ def validate(
     vocab = vocabulary(ontology)
     sense = commonsense(ontology) if "commonsense" in chosen else None
     report = Report(str(ontology), chosen)
-    if "vocabulary" in chosen:
-        report.findings += vocabulary_findings(vocab, str(ontology))
+    every: list[Segment] = []
     for path in paths:
-        if (path / MANIFEST).exists():
+        is_dataset = (path / MANIFEST).exists()
+        if is_dataset:
             ds = Dataset(path)
             report.counts["datasets"] += 1
             segments, frames = _dataset_labels(ds)
@@ -114,7 +114,11 @@ def validate(
             if "format" in chosen:
                 report.findings += parsed.findings
         report.counts["segments"] += len(segments)
-        report.findings += check_segments(segments, vocab, sense, chosen, frames)
+        every += segments
+        report.findings += check_segments(segments, vocab, sense, chosen, frames if is_dataset else None)
+    if "vocabulary" in chosen:
+        report.findings[:0] = vocabulary_findings(vocab, str(ontology), every)
+    report.findings.sort(key=lambda f: (f.file or "", f.line or 0, f.episode or ""))
     if "reasoning" in chosen:
         from rsdata.validate.reasoning import check_reasoning
 

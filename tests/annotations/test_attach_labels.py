@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 
 from rsdata.annotations.attach import annotate, segments_of
 from rsdata.annotations.canonical import read_canonical, write_canonical
+from rsdata.annotations.records import Segment
 from rsdata.dataset import Dataset
 from rsdata.ingest import ingest
 from rsdata.samples.frame_folder import write_frame_folder
@@ -106,3 +107,42 @@ def test_labels_export_edit_and_annotate_back(tmp_path: Path) -> None:
     assert annotate(tmp_path / "ds", [out]).findings == ()
     rows = Dataset(tmp_path / "ds").episode(VIDEO).stream_frames("color")
     assert rows.loc[0, "command"] == "wam hold plastic_bottle"
+
+
+def test_a_canonical_file_is_a_snapshot_so_deleted_lines_delete_labels(tmp_path: Path) -> None:
+    video = write_frame_folder(tmp_path / "raw", video=VIDEO, frames=12, width=32, height=24)
+    ingest([video], tmp_path / "ds")
+    out = tmp_path / "labels.tsv"
+    from rsdata.annotations.attach import export_labels
+
+    export_labels(tmp_path / "ds", out)
+    kept = [ln for ln in out.read_text().splitlines(keepends=True) if "\taction\t" not in ln]
+    out.write_text("".join(kept))
+    annotate(tmp_path / "ds", [out])
+    ep = Dataset(tmp_path / "ds").episode(VIDEO)
+    assert {s.type for s in segments_of(ep)} == {"command"}
+    assert ep.stream_frames("color")["action"].isna().all()
+
+
+def test_overlapping_records_are_left_out_not_merged(tmp_path: Path) -> None:
+    bag = write_realsense_bag(tmp_path / "take.bag", BagSpec(frames=10, width=32, height=24))
+    ingest([bag], tmp_path / "ds")
+    labels = tmp_path / "l" / "take" / "semantics" / "command.txt"
+    labels.parent.mkdir(parents=True)
+    labels.write_text("0, 5\nwam move empty\n\n3, 9\nwam grasp plastic_bottle\n")
+    report = annotate(tmp_path / "ds", [labels])
+    assert [(f.check, f.line) for f in report.findings] == [("overlap", 4)]
+    assert [s.start for s in segments_of(Dataset(tmp_path / "ds").episode("take"))] == [0]
+
+
+def test_episode_override_refuses_labels_of_several_episodes(tmp_path: Path) -> None:
+    import pytest
+
+    from rsdata.errors import DatasetError
+
+    bag = write_realsense_bag(tmp_path / "take.bag", BagSpec(frames=4, width=32, height=24))
+    ingest([bag], tmp_path / "ds")
+    many = tmp_path / "many.tsv"
+    write_canonical(many, {ep: [Segment(0, 1, "command", "none", ("none",), "", 0, episode=ep)] for ep in "abc"})
+    with pytest.raises(DatasetError, match="3 episodes"):
+        annotate(tmp_path / "ds", [many], episode="take")
