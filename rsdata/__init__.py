@@ -6,7 +6,7 @@ __version__ = "0.1.0"
 
 from rsdata.errors import RsdataError  # noqa: E402
 
-__all__ = ["Dataset", "RsdataError", "__version__", "ingest"]
+__all__ = ["ClipDataset", "Dataset", "RsdataError", "__version__", "ingest"]
 
 
 def __getattr__(name: str):  # lazy: keep `import rsdata` cheap
@@ -14,6 +14,10 @@ def __getattr__(name: str):  # lazy: keep `import rsdata` cheap
         from rsdata.dataset import Dataset
 
         return Dataset
+    if name == "ClipDataset":  # needs torch: imported only when asked for
+        from rsdata.clips.dataset import ClipDataset
+
+        return ClipDataset
     if name == "ingest":
         from rsdata.ingest import ingest
 

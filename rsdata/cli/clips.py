@@ -1,0 +1,66 @@
+"""``rsdata clips DATASET``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "clips",
+        help=(
+            "Print the clip index (the clips ClipDataset serves), for inspection and for other frameworks.\n\n"
+            "Example: rsdata clips my_dataset --split train --skip 3 --seed 0 --json"
+        ),
+    )(clips_command)
+
+
+def clips_command(
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    split: str = typer.Option(None, "--split", help="A split written by `rsdata splits` (default: every episode)."),
+    clip_len: int = typer.Option(30, "--length", min=1, help="Frames per clip."),
+    stride: int = typer.Option(15, "--stride", min=1, help="New clip every this many (kept) frames."),
+    skip: int = typer.Option(0, "--skip", min=0, help="Algorithm 1's K: at most K consecutive frames skipped (0: window)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the skip sampler."),
+    gap_policy: str = typer.Option("drop", "--gaps", help="Clips over a dropped frame: drop, pad or allow."),
+    unlabelled: bool = typer.Option(False, "--unlabelled", help="Keep clips whose last frame has no label."),
+    as_json: bool = typer.Option(False, "--json", help="Print the clips as JSON."),
+) -> None:
+    from rsdata.cli.app import fail
+    from rsdata.clips.episodes import dataset_clips
+    from rsdata.clips.index import GAP_POLICIES
+
+    if gap_policy not in GAP_POLICIES:
+        fail(f"--gaps must be one of {', '.join(GAP_POLICIES)}, not {gap_policy!r}", 2)
+    clips = dataset_clips(
+        dataset, split, length=clip_len, stride=stride, skip=skip, seed=seed, gap_policy=gap_policy,
+        keep_unlabelled=unlabelled,
+    )
+    rows = [
+        {
+            "episode": c.episode,
+            "frames": c.positions.tolist(),
+            "timestamps": c.timestamps.tolist(),
+            "label": c.label,
+            "padded": c.padded.tolist() if c.padded.any() else [],
+            "after_drop": bool(c.has_gap),
+        }
+        for c in clips
+    ]
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table("episode", "frames", "label", title=f"{len(rows)} clips")
+    for r in rows[:50]:
+        frames = [f for f in r["frames"] if f >= 0]
+        table.add_row(r["episode"], f"{frames[0]}..{frames[-1]} ({len(r['frames'])})", r["label"] or "-")
+    Console().print(table)
+    if len(rows) > 50:
+        typer.echo(f"… {len(rows) - 50} more (--json lists all)")

@@ -1,0 +1,165 @@
+"""``ClipDataset``: skip-aware, gap-aware clips of an rsdata dataset as a PyTorch ``Dataset``.
+
+The clip index is computed once, up front, from the ``frames`` tables (see
+:mod:`rsdata.clips.index`); decoding happens in ``__getitem__``. Nothing is
+opened before DataLoader workers start (fork or forkserver): each process opens
+the episode MCAPs it needs on first use and decodes with one OpenCV thread.
+
+An item is a dict:
+
+* ``frames``: ``[T, 3, H, W]`` uint8 RGB (``size`` resizes; pad steps are zeros,
+  or the clip's mean image with ``pad_with="mean"``, the IIT-V2C protocol);
+* ``depth``: ``[T, 1, H, W]`` float32 metres of the paired depth frame (0 where none), if asked;
+* ``joints``: ``[T, J]`` float32 joint positions at the frame times (NaN outside the log), if asked;
+* ``tokens``: the command as ids (``<bos> … <eos> <pad>…``), ``text``: the command;
+* ``episode``, ``frame_indices`` (``-1`` for pad steps), ``timestamps`` (ns),
+  ``mask`` (a real frame), ``gap`` (a real frame right after a device drop).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from rsdata.clips.episodes import clips_of, frames_tables, split_episodes
+from rsdata.clips.index import GAP_POLICIES, SAMPLERS, Clip
+from rsdata.clips.tokens import Tokenizer
+from rsdata.dataset import Dataset, Episode
+from rsdata.format import align
+from rsdata.ontology.load import vocabulary
+
+STREAMS = ("color", "depth", "joints")
+
+
+class ClipDataset(torch.utils.data.Dataset):
+    """Clips of ``clip_len`` frames from the episodes of ``split`` (all episodes if None)."""
+
+    def __init__(
+        self,
+        root: str | Path,
+        split: str | None = None,
+        clip_len: int = 30,
+        stride: int = 15,
+        skip: int = 0,
+        sampler: str | None = None,
+        streams: Sequence[str] = ("color",),
+        size: tuple[int, int] | None = (224, 224),
+        transform: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+        seed: int = 0,
+        gap_policy: str = "drop",
+        keep_unlabelled: bool = False,
+        pad_with: str = "zeros",
+        ontology: str | Path | None = None,
+        max_words: int = 10,
+    ) -> None:
+        self.root = str(root)
+        ds = Dataset(root)
+        self.sampler = sampler or ("skip" if skip else "window")
+        for name, value, allowed in (("sampler", self.sampler, SAMPLERS), ("gap_policy", gap_policy, GAP_POLICIES),
+                                     ("pad_with", pad_with, ("zeros", "mean"))):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {', '.join(allowed)}, not {value!r}")
+        unknown = [s for s in streams if s not in STREAMS]
+        if unknown:
+            raise ValueError(f"unknown streams {unknown} (choose from {', '.join(STREAMS)})")
+        self.episodes = split_episodes(ds, split)
+        self.streams, self.size, self.transform, self.pad_with = tuple(streams), size, transform, pad_with
+        self.params = {"length": clip_len, "stride": stride, "skip": skip, "seed": seed, "gap_policy": gap_policy,
+                       "keep_unlabelled": keep_unlabelled}
+        self._tables = frames_tables(ds, self.episodes)
+        from rsdata.validate.run import default_ontology
+
+        self.tokenizer = Tokenizer.from_vocabulary(vocabulary(ontology or default_ontology()))
+        self.max_words = max_words
+        self.epoch = 0
+        self.clips: list[Clip] = self._index()
+        self._open: dict[str, Episode] = {}
+        self._pid = -1
+
+    def _index(self) -> list[Clip]:
+        return clips_of(self._tables, self.sampler, self.epoch, **self.params)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reshuffle skip sampling for a new epoch (the window sampler does not change)."""
+        if epoch != self.epoch:
+            self.epoch = epoch
+            if self.sampler == "skip":
+                self.clips = self._index()
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled for spawn/forkserver workers without the open MCAP handles."""
+        state = dict(self.__dict__)
+        state["_open"], state["_pid"] = {}, -1
+        return state
+
+    def _episode(self, episode: str) -> Episode:
+        if self._pid != os.getpid():  # a new worker: never reuse handles opened in the parent
+            self._open, self._pid = {}, os.getpid()
+            cv2.setNumThreads(1)
+        if episode not in self._open:
+            self._open[episode] = Dataset(self.root).episode(episode)
+        return self._open[episode]
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        clip = self.clips[index]
+        ep = self._episode(clip.episode)
+        stream = self._tables[clip.episode]["stream"]
+        real = clip.positions >= 0
+        item: dict[str, Any] = {
+            "episode": clip.episode,
+            "text": clip.label or "",
+            "tokens": torch.tensor(self.tokenizer.encode(clip.label or "", self.max_words), dtype=torch.long),
+            "frame_indices": torch.from_numpy(clip.positions.copy()),
+            "timestamps": torch.from_numpy(clip.timestamps.copy()),
+            "mask": torch.from_numpy(real.copy()),
+            "gap": torch.from_numpy(clip.gaps.copy()),
+        }
+        if "color" in self.streams:
+            item["frames"] = self._colour(ep, stream, clip.positions, real)
+        if "depth" in self.streams:
+            item["depth"] = self._depth(ep, clip.episode, clip.positions, real)
+        if "joints" in self.streams:
+            joints = ep.joints()
+            values = np.full((len(real), len(joints.names) if joints else 0), np.nan)
+            if joints is not None:
+                values = align.interpolate_at(joints.timestamp_ns, joints.position, clip.timestamps)
+            item["joints"] = torch.from_numpy(values.astype(np.float32))
+        return self.transform(item) if self.transform else item
+
+    def _reduce(self, ep: Episode) -> int:
+        if self.size is None or ep.info["color_codec"] == "h264":
+            return 1
+        w, h = ep.info["width"], ep.info["height"]
+        return max((r for r in (1, 2, 4, 8) if w // r >= self.size[0] and h // r >= self.size[1]), default=1)
+
+    def _colour(self, ep: Episode, stream: str, positions: np.ndarray, real: np.ndarray) -> torch.Tensor:
+        images = ep.color_at(positions[real].tolist(), stream, reduce=self._reduce(ep))
+        if self.size is not None and images.shape[2:0:-1] != self.size:
+            images = np.stack([cv2.resize(im, self.size, interpolation=cv2.INTER_AREA) for im in images])
+        out = np.zeros((len(positions), *images.shape[1:]), dtype=np.uint8)
+        out[real] = images
+        if self.pad_with == "mean" and not real.all():
+            out[~real] = images.mean(axis=0).round().astype(np.uint8)
+        return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()
+
+    def _depth(self, ep: Episode, episode: str, positions: np.ndarray, real: np.ndarray) -> torch.Tensor:
+        pairs = self._tables[episode]["pairs"]
+        depth_idx = np.array([pairs.get(int(p), -1) if p >= 0 else -1 for p in positions])
+        have = depth_idx >= 0
+        h, w = (self.size[1], self.size[0]) if self.size else (ep.info["height"], ep.info["width"])
+        out = np.zeros((len(positions), 1, h, w), dtype=np.float32)
+        if have.any():
+            raw = ep.depth_at(depth_idx[have].tolist())
+            scale = float(ep.info["depth_scale"] or 0.001)
+            resized = [cv2.resize(d, (w, h), interpolation=cv2.INTER_NEAREST) if d.shape != (h, w) else d for d in raw]
+            out[have, 0] = np.stack(resized).astype(np.float32) * scale
+        return torch.from_numpy(out)

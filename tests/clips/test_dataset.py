@@ -1,0 +1,124 @@
+"""ClipDataset: the same items under any DataLoader, frames equal to the episode's, gap-aware."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+from torch.utils.data import DataLoader, DistributedSampler  # noqa: E402
+
+from rsdata import ClipDataset  # noqa: E402
+from rsdata.annotations.attach import annotate  # noqa: E402
+from rsdata.dataset import Dataset  # noqa: E402
+from rsdata.ingest import ingest  # noqa: E402
+from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag  # noqa: E402
+
+LABELS = "0, 24\nwam move empty\n\n25, 49\nwam grasp plastic_bottle\n\n50, 70\nwam hold plastic_bottle\n"
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("clips")
+    bags = [
+        write_realsense_bag(root / "wam_take_a.bag", BagSpec(frames=60, width=64, height=48, drop=(40,))),
+        write_realsense_bag(root / "wam_take_b.bag", BagSpec(frames=45, width=64, height=48, seed=2)),
+    ]
+    ingest(bags, root / "ds")
+    for bag in bags:
+        labels = root / "labels" / bag.stem / "semantics" / "command.txt"
+        labels.parent.mkdir(parents=True)
+        labels.write_text(LABELS)
+        annotate(root / "ds", [labels])
+    return root / "ds"
+
+
+def items(loader: DataLoader) -> list[dict]:
+    out = []
+    for batch in loader:
+        for i in range(len(batch["episode"])):
+            out.append({k: (v[i] if not isinstance(v, list) else v[i]) for k, v in batch.items()})
+    return out
+
+
+def same(a: list[dict], b: list[dict]) -> bool:
+    return len(a) == len(b) and all(
+        x["episode"] == y["episode"] and torch.equal(x["frames"], y["frames"]) and torch.equal(x["tokens"], y["tokens"])
+        for x, y in zip(a, b, strict=True)
+    )
+
+
+def test_clip_frames_equal_the_frames_read_from_the_episode(dataset: Path) -> None:
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=None, streams=("color", "depth"))
+    assert len(clips) > 0
+    ds = Dataset(dataset)
+    for i in (0, len(clips) // 2, len(clips) - 1):
+        item = clips[i]
+        ep = ds.episode(item["episode"])
+        direct = ep.color_at(item["frame_indices"].tolist())
+        assert torch.equal(item["frames"], torch.from_numpy(direct).permute(0, 3, 1, 2))
+        depth = ep.depth_at(item["frame_indices"].tolist()).astype(np.float32) * ep.info["depth_scale"]
+        assert torch.allclose(item["depth"][:, 0], torch.from_numpy(depth))
+        assert item["text"] == clips.clips[i].label and clips.tokenizer.decode(item["tokens"].tolist()) == item["text"]
+
+
+@pytest.mark.parametrize("context", ["fork", "forkserver"])
+def test_two_workers_give_the_same_items_as_none(dataset: Path, context: str) -> None:
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(32, 24))
+    serial = items(DataLoader(clips, batch_size=4, num_workers=0))
+    parallel = items(DataLoader(clips, batch_size=4, num_workers=2, multiprocessing_context=context))
+    assert same(serial, parallel)
+    assert serial[0]["frames"].shape == (10, 3, 24, 32)
+
+
+def test_clips_spanning_a_dropped_frame_are_dropped_padded_or_allowed(dataset: Path) -> None:
+    dropped = ClipDataset(dataset, clip_len=10, stride=5, size=None, gap_policy="drop")
+    allowed = ClipDataset(dataset, clip_len=10, stride=5, size=None, gap_policy="allow")
+    padded = ClipDataset(dataset, clip_len=10, stride=5, size=None, gap_policy="pad")
+    assert len(dropped) < len(allowed)
+    assert not any(c.has_gap for c in dropped.clips) and any(c.has_gap for c in allowed.clips)
+    with_pad = [i for i, c in enumerate(padded.clips) if c.padded.any()]
+    assert with_pad
+    item = padded[with_pad[0]]
+    assert (~item["mask"]).sum() == 1 and (item["frame_indices"] == -1).sum() == 1
+    assert item["frames"][~item["mask"]].sum() == 0
+
+
+def test_mean_padding_for_the_iit_v2c_protocol(dataset: Path) -> None:
+    padded = ClipDataset(dataset, clip_len=10, stride=5, size=None, gap_policy="pad", pad_with="mean")
+    i = next(i for i, c in enumerate(padded.clips) if c.padded.any())
+    item = padded[i]
+    real = item["frames"][item["mask"]].float().mean(dim=0)
+    assert torch.allclose(item["frames"][~item["mask"]][0].float(), real.round(), atol=1)
+
+
+def test_skip_sampling_is_seeded_and_reshuffled_per_epoch(dataset: Path) -> None:
+    a = ClipDataset(dataset, clip_len=8, stride=4, skip=3, seed=1, size=None, keep_unlabelled=True)
+    b = ClipDataset(dataset, clip_len=8, stride=4, skip=3, seed=1, size=None, keep_unlabelled=True)
+    assert [c.positions.tolist() for c in a.clips] == [c.positions.tolist() for c in b.clips]
+    first = [c.positions.tolist() for c in a.clips]
+    a.set_epoch(1)
+    assert [c.positions.tolist() for c in a.clips] != first
+    gaps = np.concatenate([np.diff(c.positions) for c in a.clips])
+    assert gaps.max() <= 4 + 1  # K + 1 plus at most one device drop
+
+
+def test_distributed_sampler_splits_the_clips_between_ranks(dataset: Path) -> None:
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(16, 12))
+    ranks = [list(DistributedSampler(clips, num_replicas=2, rank=r, shuffle=False)) for r in (0, 1)]
+    assert set(ranks[0]).isdisjoint(ranks[1]) or len(clips) % 2
+    assert set(ranks[0]) | set(ranks[1]) == set(range(len(clips)))
+
+
+def test_joints_are_aligned_to_frame_times(dataset: Path, tmp_path: Path) -> None:
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(16, 12), streams=("color", "joints"))
+    assert clips[0]["joints"].shape[0] == 10
+
+
+def test_a_split_selects_its_episodes(dataset: Path) -> None:
+    from rsdata.errors import DatasetError
+
+    with pytest.raises(DatasetError, match="no split"):
+        ClipDataset(dataset, split="complex")
