@@ -49,7 +49,6 @@ class DecodeOnly(Dataset):
         return len(self.clips)
 
     def __getitem__(self, i: int) -> int:
-        cv2.setNumThreads(1)
         for f in self.clips[i]:
             cv2.imdecode(np.frombuffer(self.payloads[f], np.uint8), self.flag)
         return i
@@ -65,9 +64,8 @@ class PngDump(Dataset):
         return len(self.clips)
 
     def __getitem__(self, i: int) -> torch.Tensor:
-        cv2.setNumThreads(1)
         frames = [cv2.resize(cv2.imread(str(self.folder / f"{f}_rgb.png")), SIZE, interpolation=cv2.INTER_AREA)
-                  for f in self.clips[i]]
+                  for f in self.clips[i]]  # a 2.9x downscale: area, as ClipDataset uses past 2x
         return torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2)
 
 
@@ -88,6 +86,7 @@ def main() -> None:
     parser.add_argument("--stride", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    cv2.setNumThreads(1)  # one decode thread per worker, for every path measured
     work = Path(tempfile.mkdtemp(prefix="rsdata-bench-clips-"))
     try:
         spec = BagSpec(frames=args.frames)

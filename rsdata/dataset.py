@@ -211,29 +211,30 @@ class Episode:
         not decoded. ``reduce`` (1, 2, 4, 8) decodes JPEG at 1/reduce size, much
         faster when the caller shrinks the frames anyway.
         """
+        decoded = dict(self.iter_color(indices, stream, reduce))
+        return np.stack([decoded[int(i)] for i in indices])
+
+    def iter_color(self, indices: Sequence[int], stream: str = COLOR, reduce: int = 1) -> Iterator[tuple[int, np.ndarray]]:
+        """``(index, RGB frame)`` for each distinct index of ``indices``, in frame order (see :meth:`color_at`)."""
         wanted = sorted(set(int(i) for i in indices))
         if not wanted:
             raise DatasetError("no frame indices given", self.dir)
         self._check_range(stream, "color", wanted[0], wanted[-1] + 1)
         codec = self.info["color_codec"]
-        decoded: dict[int, np.ndarray] = {}
+        want = set(wanted)
         if codec == "h264":
             key = int(self.stream_frames(stream).at[wanted[0], "keyframe_index"])
             payloads = [mcap_streams.decode_color_payload(p, codec) for _i, p in self._messages(stream, key, wanted[-1])]
-            frames = codecs.decode_h264(payloads, where=f"{stream} frame {key}")
-            want = set(wanted)
-            for i, image in enumerate(frames, start=key):
+            for i, image in enumerate(codecs.decode_h264(payloads, where=f"{stream} frame {key}"), start=key):
                 if i > wanted[-1]:
-                    break
+                    return
                 if i in want:
-                    decoded[i] = image if reduce == 1 else codecs.shrink(image, reduce)
-        else:
-            want = set(wanted)
-            for i, data in self._messages(stream, wanted[0], wanted[-1]):
-                if i in want:
-                    payload = mcap_streams.decode_color_payload(data, codec)
-                    decoded[i] = codecs.decode_still(payload, where=f"{stream} frame {i}", reduce=reduce)
-        return np.stack([decoded[int(i)] for i in indices])
+                    yield i, (image if reduce == 1 else codecs.shrink(image, reduce))
+            return
+        for i, data in self._messages(stream, wanted[0], wanted[-1]):
+            if i in want:
+                payload = mcap_streams.decode_color_payload(data, codec)
+                yield i, codecs.decode_still(payload, where=f"{stream} frame {i}", reduce=reduce)
 
     def depth(self, start: int, stop: int | None = None, stream: str = DEPTH) -> np.ndarray:
         """Depth frames ``start..stop-1`` as ``(n, H, W)`` uint16 device units (× depth_scale = metres)."""

@@ -3,7 +3,9 @@
 The clip index is computed once, up front, from the ``frames`` tables (see
 :mod:`rsdata.clips.index`); decoding happens in ``__getitem__``. Nothing is
 opened before DataLoader workers start (fork or forkserver): each process opens
-the episode MCAPs it needs on first use and decodes with one OpenCV thread.
+the episode MCAPs it needs on first use. Creating a ClipDataset sets OpenCV to one
+thread (``cv2.setNumThreads(1)``) in the creating process, so every worker decodes
+with one thread; changing that inside a forked worker can deadlock OpenCV.
 
 An item is a dict:
 
@@ -81,6 +83,9 @@ class ClipDataset(torch.utils.data.Dataset):
         self.clips: list[Clip] = self._index()
         self._open: dict[str, Episode] = {}
         self._pid = -1
+        # One OpenCV thread: parallelism comes from DataLoader workers. Set here, in the parent,
+        # because changing OpenCV's thread pool inside a forked worker can deadlock.
+        cv2.setNumThreads(1)
 
     def _index(self) -> list[Clip]:
         return clips_of(self._tables, self.sampler, self.epoch, **self.params)
@@ -104,7 +109,6 @@ class ClipDataset(torch.utils.data.Dataset):
     def _episode(self, episode: str) -> Episode:
         if self._pid != os.getpid():  # a new worker: never reuse handles opened in the parent
             self._open, self._pid = {}, os.getpid()
-            cv2.setNumThreads(1)
         if episode not in self._open:
             self._open[episode] = Dataset(self.root).episode(episode)
         return self._open[episode]
@@ -142,13 +146,25 @@ class ClipDataset(torch.utils.data.Dataset):
         return max((r for r in (1, 2, 4, 8) if w // r >= self.size[0] and h // r >= self.size[1]), default=1)
 
     def _colour(self, ep: Episode, stream: str, positions: np.ndarray, real: np.ndarray) -> torch.Tensor:
-        images = ep.color_at(positions[real].tolist(), stream, reduce=self._reduce(ep))
-        if self.size is not None and images.shape[2:0:-1] != self.size:
-            images = np.stack([cv2.resize(im, self.size, interpolation=cv2.INTER_AREA) for im in images])
-        out = np.zeros((len(positions), *images.shape[1:]), dtype=np.uint8)
-        out[real] = images
+        """Decode (at reduced size when that still covers ``size``) and resize straight into the clip array."""
+        reduce = self._reduce(ep)
+        w, h = self.size if self.size is not None else (ep.info["width"], ep.info["height"])
+        out = np.zeros((len(positions), h, w, 3), dtype=np.uint8)
+        steps: dict[int, list[int]] = {}
+        for step, p in enumerate(positions.tolist()):
+            if p >= 0:
+                steps.setdefault(p, []).append(step)
+        for index, image in ep.iter_color(list(steps), stream, reduce=reduce):
+            first, *repeats = steps[index]
+            if image.shape[:2] == (h, w):
+                out[first] = image
+            else:  # a factor < 2 (after a reduced decode): linear is sharp and 5x faster than area
+                area = image.shape[1] >= 2 * w or image.shape[0] >= 2 * h
+                cv2.resize(image, (w, h), dst=out[first], interpolation=cv2.INTER_AREA if area else cv2.INTER_LINEAR)
+            for step in repeats:
+                out[step] = out[first]
         if self.pad_with == "mean" and not real.all():
-            out[~real] = images.mean(axis=0).round().astype(np.uint8)
+            out[~real] = out[real].mean(axis=0).round().astype(np.uint8)
         return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()
 
     def _depth(self, ep: Episode, episode: str, positions: np.ndarray, real: np.ndarray) -> torch.Tensor:

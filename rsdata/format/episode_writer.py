@@ -30,6 +30,7 @@ from mcap.writer import Writer as McapWriter
 from rsdata import __version__
 from rsdata.errors import SourceError
 from rsdata.format import align, codecs, mcap_streams, tables
+from rsdata.format.chunking import GroupedWriter
 from rsdata.format.layout import MCAP, TABLE_FILES
 from rsdata.format.records import COLOR, DEPTH, Frame, ImuSamples, JointTrajectory, Recording, StreamSpec
 
@@ -137,8 +138,9 @@ class EpisodeWriter:
         """Write the MCAP and the tables; return the episode row."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         with (self.out_dir / MCAP).open("wb") as handle:
-            writer = McapWriter(handle, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-            writer.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+            raw = McapWriter(handle, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+            raw.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+            writer = GroupedWriter(raw, CHUNK_SIZE)
             channels = mcap_streams.ChannelRegistry(writer)
             side = self._side_streams(writer, channels)
             self._write_frames(writer, channels, progress, side)
@@ -173,7 +175,7 @@ class EpisodeWriter:
 
     def _write_frames(
         self,
-        writer: McapWriter,
+        writer: GroupedWriter,
         channels: mcap_streams.ChannelRegistry,
         progress: Callable[[int], None] | None,
         side: SideStreams,
@@ -214,13 +216,13 @@ class EpisodeWriter:
             if written != len(self._rows[name].timestamps):
                 raise SourceError(f"{name}: encoder returned {written} of {len(self._rows[name].timestamps)} frames")
 
-    def _drain_one(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry, pending: deque) -> None:
+    def _drain_one(self, writer: GroupedWriter, channels: mcap_streams.ChannelRegistry, pending: deque) -> None:
         name, _index, result = pending.popleft()
         packets = result.result() if isinstance(result, Future) else result
         self._write_color(writer, channels, name, packets)
 
     def _write_color(
-        self, writer: McapWriter, channels: mcap_streams.ChannelRegistry, name: str, packets: list[codecs.EncodedFrame]
+        self, writer: GroupedWriter, channels: mcap_streams.ChannelRegistry, name: str, packets: list[codecs.EncodedFrame]
     ) -> None:
         rows = self._rows[name]
         for packet in packets:
@@ -249,14 +251,14 @@ class EpisodeWriter:
         return spec
 
     @staticmethod
-    def _add(writer: McapWriter, channels: mcap_streams.ChannelRegistry, topic: str, ns: int, seq: int, msg: Any) -> None:
+    def _add(writer: GroupedWriter, channels: mcap_streams.ChannelRegistry, topic: str, ns: int, seq: int, msg: Any) -> None:
         writer.add_message(
             channel_id=channels.channels[topic], log_time=ns, publish_time=ns, sequence=seq, data=msg.SerializeToString()
         )
 
     # -- other rates ----------------------------------------------------------------------------
 
-    def _side_streams(self, writer: McapWriter, channels: mcap_streams.ChannelRegistry) -> SideStreams:
+    def _side_streams(self, writer: GroupedWriter, channels: mcap_streams.ChannelRegistry) -> SideStreams:
         """Joint and IMU samples, written interleaved with the frames in time order.
 
         Interleaving keeps every MCAP chunk short in time, so random access to a frame
@@ -399,7 +401,7 @@ def joints_table(episode: str, joints: JointTrajectory) -> pa.Table:
 class SideStreams:
     """Samples of other rates, merged into the MCAP by timestamp as frames arrive."""
 
-    def __init__(self, writer: McapWriter) -> None:
+    def __init__(self, writer: GroupedWriter) -> None:
         self._writer = writer
         self._streams: list[tuple[int, np.ndarray, Callable[[int], bytes]]] = []
         self._next: list[int] = []

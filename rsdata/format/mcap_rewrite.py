@@ -17,6 +17,7 @@ from mcap.writer import Writer as McapWriter
 from rsdata import __version__
 from rsdata.errors import DatasetError
 from rsdata.format import mcap_streams
+from rsdata.format.chunking import GroupedWriter
 from rsdata.format.episode_writer import CHUNK_SIZE, SideStreams
 
 AddStreams = Callable[[mcap_streams.ChannelRegistry, SideStreams], None]
@@ -29,13 +30,15 @@ def rewrite_mcap(old: Path, new: Path, drop_topics: set[str], add: AddStreams) -
         summary = reader.get_summary()
         if summary is None:
             raise DatasetError("episode MCAP has no summary", old)
-        writer = McapWriter(dst, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        writer.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+        raw = McapWriter(dst, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        raw.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
+        writer = GroupedWriter(raw, CHUNK_SIZE)
         schema_ids = {
             sid: writer.register_schema(name=s.name, encoding=s.encoding, data=s.data) for sid, s in summary.schemas.items()
         }
         channel_ids = {
             cid: writer.register_channel(
+                group=mcap_streams.chunk_group(ch.topic, summary.schemas[ch.schema_id].name if ch.schema_id else ""),
                 topic=ch.topic,
                 message_encoding=ch.message_encoding,
                 schema_id=schema_ids.get(ch.schema_id, 0),

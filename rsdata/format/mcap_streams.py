@@ -22,9 +22,9 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.KeyValuePair_pb2 import KeyValuePair
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
 from google.protobuf.timestamp_pb2 import Timestamp
-from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import build_file_descriptor_set
 
+from rsdata.format.chunking import MAIN_GROUP, GroupedWriter
 from rsdata.format.records import CameraIntrinsics
 
 PROFILE = ""  # not a ROS recording: protobuf + JSON channels
@@ -67,6 +67,11 @@ IMU_JSON_SCHEMA = {
 }
 
 
+def chunk_group(topic: str, schema_name: str) -> str:
+    """Raw image streams (depth, infrared) get chunks of their own; everything else shares."""
+    return f"raw:{topic}" if schema_name == "foxglove.RawImage" else MAIN_GROUP
+
+
 def stamp(ns: int) -> Timestamp:
     """A protobuf Timestamp from integer nanoseconds."""
     return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
@@ -75,7 +80,7 @@ def stamp(ns: int) -> Timestamp:
 class ChannelRegistry:
     """Registers each schema once and each topic once on an MCAP writer."""
 
-    def __init__(self, writer: McapWriter, schemas: dict[str, int] | None = None) -> None:
+    def __init__(self, writer: GroupedWriter, schemas: dict[str, int] | None = None) -> None:
         self._writer = writer
         self._schemas: dict[str, int] = dict(schemas or {})  # schema name -> id already written
         self.channels: dict[str, int] = {}
@@ -86,7 +91,7 @@ class ChannelRegistry:
         if name not in self._schemas:
             data = build_file_descriptor_set(message_class).SerializeToString()
             self._schemas[name] = self._writer.register_schema(name=name, encoding="protobuf", data=data)
-        return self._channel(topic, self._schemas[name], "protobuf", metadata)
+        return self._channel(topic, self._schemas[name], "protobuf", metadata, chunk_group(topic, name))
 
     def json(self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None = None) -> int:
         """Register ``topic`` carrying JSON messages described by a JSON Schema."""
@@ -96,10 +101,12 @@ class ChannelRegistry:
             self._schemas[name] = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
         return self._channel(topic, self._schemas[name], "json", metadata)
 
-    def _channel(self, topic: str, schema_id: int, encoding: str, metadata: dict[str, str] | None) -> int:
+    def _channel(
+        self, topic: str, schema_id: int, encoding: str, metadata: dict[str, str] | None, group: str = MAIN_GROUP
+    ) -> int:
         if topic not in self.channels:
             self.channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding=encoding, schema_id=schema_id, metadata=metadata or {}
+                group=group, topic=topic, message_encoding=encoding, schema_id=schema_id, metadata=metadata or {}
             )
         return self.channels[topic]
 
