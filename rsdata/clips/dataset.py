@@ -10,7 +10,9 @@ with one thread; changing that inside a forked worker can deadlock OpenCV.
 An item is a dict:
 
 * ``frames``: ``[T, 3, H, W]`` uint8 RGB (``size`` resizes; pad steps are zeros,
-  or the clip's mean image with ``pad_with="mean"``, the IIT-V2C protocol);
+  or the clip's mean image with ``pad_with="mean"``; ``sampler="segments",
+  pad_with="mean"`` is the IIT-V2C protocol: one clip per command segment, short
+  ones padded to ``clip_len`` with the mean image);
 * ``depth``: ``[T, 1, H, W]`` float32 metres of the paired depth frame (0 where none), if asked;
 * ``joints``: ``[T, J]`` float32 joint positions at the frame times (NaN outside the log), if asked;
 * ``tokens``: the command as ids (``<bos> … <eos> <pad>…``), ``text``: the command;
@@ -63,7 +65,8 @@ class ClipDataset(torch.utils.data.Dataset):
         self.root = str(root)
         ds = Dataset(root)
         self.sampler = sampler or ("skip" if skip else "window")
-        for name, value, allowed in (("sampler", self.sampler, SAMPLERS), ("gap_policy", gap_policy, GAP_POLICIES),
+        for name, value, allowed in (("sampler", self.sampler, (*SAMPLERS, "segments")),
+                                     ("gap_policy", gap_policy, GAP_POLICIES),
                                      ("pad_with", pad_with, ("zeros", "mean"))):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {', '.join(allowed)}, not {value!r}")

@@ -10,14 +10,24 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from rsdata.annotations.attach import primary_stream
+import numpy as np
+
+from rsdata.annotations.attach import primary_stream, segments_of
 from rsdata.clips.index import Clip, build_index, from_frames_table
 from rsdata.dataset import Dataset
 from rsdata.errors import DatasetError
 
 
 def clips_of(tables: dict[str, dict[str, Any]], sampler: str, epoch: int = 0, **params: Any) -> list[Clip]:
-    """The clip index over ``frames_tables`` output; clips take their last frame's command."""
+    """The clip index over ``frames_tables`` output; clips take their last frame's command.
+
+    ``sampler="segments"`` is the IIT-V2C protocol: one clip per labelled command
+    segment, ``length`` frames evenly spread over it, a shorter segment padded at
+    the end (pad steps: position -1, ``padded`` True; ClipDataset fills them with
+    the clip's mean image when ``pad_with="mean"``).
+    """
+    if sampler == "segments":
+        return [c for t in tables.values() for c in segment_clips(t, params.get("length", 30))]
     frames = [f for t in tables.values() for f in from_frames_table(t["rows"], t["stream"], label="command")]
     return build_index(frames, sampler=sampler, epoch=epoch, **params)  # type: ignore[arg-type]
 
@@ -27,6 +37,29 @@ def dataset_clips(root: str | Path, split: str | None = None, sampler: str | Non
     ds = Dataset(root)
     chosen = sampler or ("skip" if params.get("skip") else "window")
     return clips_of(frames_tables(ds, split_episodes(ds, split)), chosen, **params)
+
+
+def segment_clips(table: dict[str, Any], length: int) -> list[Clip]:
+    """One clip per command segment of an episode (see :func:`clips_of`)."""
+    rows = table["rows"]
+    numbers = np.where(rows["frame_counter"].isna(), rows["frame_index"], rows["frame_counter"]).astype(np.int64)
+    positions_all = rows["frame_index"].to_numpy(np.int64)
+    stamps_all = rows["timestamp_ns"].to_numpy(np.int64)
+    out = []
+    for seg in table["segments"]:
+        if seg.type != "command":
+            continue
+        inside = np.flatnonzero((numbers >= seg.start) & (numbers <= seg.end))
+        if len(inside) == 0:
+            continue
+        if len(inside) > length:
+            inside = inside[np.linspace(0, len(inside) - 1, length).round().astype(int)]
+        pad = length - len(inside)
+        positions = np.concatenate([positions_all[inside], np.full(pad, -1, np.int64)])
+        stamps = np.concatenate([stamps_all[inside], np.full(pad, stamps_all[inside[-1]], np.int64)])
+        padded = np.concatenate([np.zeros(len(inside), bool), np.ones(pad, bool)])
+        out.append(Clip(table["episode"], positions, stamps, seg.text, np.zeros(length, bool), padded))
+    return out
 
 
 def split_episodes(ds: Dataset, split: str | None) -> list[str]:
@@ -52,5 +85,6 @@ def frames_tables(ds: Dataset, episodes: Sequence[str]) -> dict[str, dict[str, A
         rows = ep.stream_frames(stream)
         paired = rows[rows["pair_index"].notna()]
         pairs = dict(zip(paired["frame_index"].astype(int), paired["pair_index"].astype(int), strict=True))
-        out[episode] = {"stream": stream, "rows": rows.reset_index(drop=True), "pairs": pairs}
+        out[episode] = {"episode": episode, "stream": stream, "rows": rows.reset_index(drop=True), "pairs": pairs,
+                        "segments": segments_of(ep)}
     return out

@@ -122,3 +122,13 @@ def test_a_split_selects_its_episodes(dataset: Path) -> None:
 
     with pytest.raises(DatasetError, match="no split"):
         ClipDataset(dataset, split="complex")
+
+
+def test_iit_v2c_mode_one_clip_per_segment_short_ones_padded_with_the_mean_image(dataset: Path) -> None:
+    clips = ClipDataset(dataset, sampler="segments", clip_len=30, size=None, pad_with="mean")
+    # take_a (frames 0..60): 0..24, 25..49, 50..60; take_b (0..44): 0..24, 25..44 — its 50..70 holds no frame
+    assert len(clips) == 5 and all(c.positions.shape == (30,) for c in clips.clips)
+    item = clips[0]
+    assert int(item["mask"].sum()) == 25 and item["text"] == "wam move empty"
+    mean = item["frames"][item["mask"]].float().mean(dim=0).round()
+    assert torch.allclose(item["frames"][-1].float(), mean, atol=1)
