@@ -22,6 +22,7 @@ from rsdata.format.manifest import (
     EpisodeEntry,
     FileEntry,
     Manifest,
+    fsync_dir,
     read_manifest,
     sha256_file,
     write_manifest,
@@ -91,14 +92,6 @@ def folder_files(folder: Path) -> dict[str, FileEntry]:
     return files
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def commit_revision(dataset: Path, manifest: Manifest, tmp: Path, entry: EpisodeEntry) -> EpisodeEntry:
     """Rename a finished folder into place as the episode's next revision and list it.
 
@@ -110,9 +103,9 @@ def commit_revision(dataset: Path, manifest: Manifest, tmp: Path, entry: Episode
     final = layout.episodes_root(dataset) / layout.episode_dir_name(entry.id, revision)
     if final.exists():
         shutil.rmtree(final)
-    _fsync_dir(tmp)
+    fsync_dir(tmp)
     os.replace(tmp, final)
-    _fsync_dir(final.parent)  # the rename is on disk before the manifest names it
+    fsync_dir(final.parent)  # the rename is on disk before the manifest names it
     entry = replace(entry, dir=f"{layout.EPISODES}/{final.name}", revision=revision)
     manifest.put(entry)
     write_manifest(dataset, manifest)
