@@ -27,6 +27,9 @@ def clips_command(
     skip: int = typer.Option(0, "--skip", min=0, help="Algorithm 1's K: at most K consecutive frames skipped (0: window)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the skip sampler."),
     gap_policy: str = typer.Option("drop", "--gaps", help="Clips over a dropped frame: drop, pad or allow."),
+    sampler: str = typer.Option(
+        None, "--sampler", help="window, skip (default when --skip > 0) or segments (one clip per command, IIT-V2C)."
+    ),
     unlabelled: bool = typer.Option(False, "--unlabelled", help="Keep clips whose last frame has no label."),
     as_json: bool = typer.Option(False, "--json", help="Print the clips as JSON."),
 ) -> None:
@@ -36,14 +39,24 @@ def clips_command(
 
     if gap_policy not in GAP_POLICIES:
         fail(f"--gaps must be one of {', '.join(GAP_POLICIES)}, not {gap_policy!r}", 2)
+    if sampler not in (None, "window", "skip", "segments"):
+        fail(f"--sampler must be window, skip or segments, not {sampler!r}", 2)
     clips = dataset_clips(
-        dataset, split, length=clip_len, stride=stride, skip=skip, seed=seed, gap_policy=gap_policy,
+        dataset, split, sampler, length=clip_len, stride=stride, skip=skip, seed=seed, gap_policy=gap_policy,
         keep_unlabelled=unlabelled,
     )
+    from rsdata.dataset import Dataset
+
+    counters = {}
+    for ep in {c.episode for c in clips}:
+        rows_ = Dataset(dataset).episode(ep).stream_frames("color" if "color" in {
+            s["name"] for s in Dataset(dataset).episode(ep).info["streams"]} else "depth")
+        counters[ep] = dict(zip(rows_["frame_index"].astype(int), rows_["frame_counter"].fillna(-1).astype(int), strict=True))
     rows = [
         {
             "episode": c.episode,
             "frames": c.positions.tolist(),
+            "frame_numbers": [counters[c.episode].get(p, -1) if p >= 0 else -1 for p in c.positions.tolist()],
             "timestamps": c.timestamps.tolist(),
             "label": c.label,
             "padded": c.padded.tolist() if c.padded.any() else [],
@@ -64,3 +77,6 @@ def clips_command(
     Console().print(table)
     if len(rows) > 50:
         typer.echo(f"… {len(rows) - 50} more (--json lists all)")
+    if not rows:
+        typer.echo(f"no clips: episodes shorter than {clip_len} frames, clips over dropped frames (--gaps pad or allow), "
+                   "or unlabelled frames (--unlabelled) leave none")

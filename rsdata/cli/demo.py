@@ -50,8 +50,9 @@ def demo_command(
     console.print(f"\nOpen any {out}/dataset/episodes/*/streams.mcap in Foxglove Studio to see the streams.")
     from rsdata.clips.episodes import dataset_clips
 
-    clips = dataset_clips(out / "dataset", length=30, stride=15)
-    console.print(f"\n[bold]clips[/]: {len(clips)} labelled 30-frame clips (window 30, stride 15; `rsdata clips` lists them)")
+    clips = dataset_clips(out / "dataset", length=30, stride=15, gap_policy="pad")
+    console.print(f"\n[bold]clips[/]: {len(clips)} labelled 30-frame clips (window 30, stride 15, the dropped frame "
+                  "padded; `rsdata clips` lists them)")
     for c in clips[:3]:
         console.print(f"  {c.episode} frames {c.start}..{c.end}: {c.label}", highlight=False)
     if report.failed or story.after:

@@ -51,15 +51,18 @@ def splits_command(
         raise ProfileError(f"no split `{split}` in the rules (splits: {', '.join(loaded.splits)}, or all)",
                            loaded.path)
     assignment = compute_splits(dataset, loaded)
-    if write:
-        write_splits(dataset, assignment)
     findings = check_leaks(assignment) if check else None
+    write = write and not findings  # leaking splits are never stored
     only = None if split == "all" else split
     if as_json:
         data = report_json(assignment, findings, only)
         data["written"] = write
+        if write:
+            write_splits(dataset, assignment)
         typer.echo(json.dumps(data, indent=2))
     else:
+        if write:
+            write_splits(dataset, assignment)
         _print(assignment, split_rows(assignment, only), findings, write, only)
     if findings:
         raise typer.Exit(1)

@@ -9,7 +9,7 @@ with one thread; changing that inside a forked worker can deadlock OpenCV.
 
 An item is a dict:
 
-* ``frames``: ``[T, 3, H, W]`` uint8 RGB (``size`` resizes; pad steps are zeros,
+* ``frames``: ``[T, 3, H, W]`` uint8 RGB (``size=(H, W)`` resizes, as torchvision; pad steps are zeros,
   or the clip's mean image with ``pad_with="mean"``; ``sampler="segments",
   pad_with="mean"`` is the IIT-V2C protocol: one clip per command segment, short
   ones padded to ``clip_len`` with the mean image);
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Sequence
+from multiprocessing.sharedctypes import RawValue
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from rsdata.clips.episodes import clips_of, frames_tables, split_episodes
 from rsdata.clips.index import GAP_POLICIES, SAMPLERS, Clip
 from rsdata.clips.tokens import Tokenizer
 from rsdata.dataset import Dataset, Episode
+from rsdata.errors import DatasetError
 from rsdata.format import align
 from rsdata.ontology.load import vocabulary
 
@@ -84,7 +86,13 @@ class ClipDataset(torch.utils.data.Dataset):
         self.max_words = max_words
         self.epoch = 0
         self.clips: list[Clip] = self._index()
+        # The length is fixed at construction so samplers (DistributedSampler) stay valid: with skip
+        # sampling each epoch's clips are mapped onto it (index modulo the epoch's clip count).
+        self._length = len(self.clips)
+        # set_epoch writes here; workers (persistent ones too) see it and rebuild their own index.
+        self._shared_epoch = RawValue("q", 0)
         self._open: dict[str, Episode] = {}
+        self._joints: dict[str, Any] = {}
         self._pid = -1
         # One OpenCV thread: parallelism comes from DataLoader workers. Set here, in the parent,
         # because changing OpenCV's thread pool inside a forked worker can deadlock.
@@ -94,19 +102,28 @@ class ClipDataset(torch.utils.data.Dataset):
         return clips_of(self._tables, self.sampler, self.epoch, **self.params)
 
     def set_epoch(self, epoch: int) -> None:
-        """Reshuffle skip sampling for a new epoch (the window sampler does not change)."""
+        """Reshuffle skip sampling for a new epoch, in this process and in running DataLoader workers.
+
+        The window and segment samplers do not change. ``len()`` stays what it was at
+        construction: an epoch with more or fewer skip clips is mapped onto it.
+        """
+        self._shared_epoch.value = epoch
+        self._follow_epoch()
+
+    def _follow_epoch(self) -> None:
+        epoch = int(self._shared_epoch.value)
         if epoch != self.epoch:
             self.epoch = epoch
             if self.sampler == "skip":
                 self.clips = self._index()
 
     def __len__(self) -> int:
-        return len(self.clips)
+        return self._length
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled for spawn/forkserver workers without the open MCAP handles."""
         state = dict(self.__dict__)
-        state["_open"], state["_pid"] = {}, -1
+        state["_open"], state["_joints"], state["_pid"] = {}, {}, -1
         return state
 
     def _episode(self, episode: str) -> Episode:
@@ -117,7 +134,12 @@ class ClipDataset(torch.utils.data.Dataset):
         return self._open[episode]
 
     def __getitem__(self, index: int) -> dict[str, Any]:
-        clip = self.clips[index]
+        if not 0 <= index < self._length:
+            raise IndexError(f"clip {index} out of range (0..{self._length - 1})")
+        self._follow_epoch()
+        if not self.clips:
+            raise DatasetError(f"epoch {self.epoch} has no clips", self.root)
+        clip = self.clips[index % len(self.clips)]
         ep = self._episode(clip.episode)
         stream = self._tables[clip.episode]["stream"]
         real = clip.positions >= 0
@@ -135,7 +157,9 @@ class ClipDataset(torch.utils.data.Dataset):
         if "depth" in self.streams:
             item["depth"] = self._depth(ep, clip.episode, clip.positions, real)
         if "joints" in self.streams:
-            joints = ep.joints()
+            if clip.episode not in self._joints:
+                self._joints[clip.episode] = ep.joints()
+            joints = self._joints[clip.episode]
             values = np.full((len(real), len(joints.names) if joints else 0), np.nan)
             if joints is not None:
                 values = align.interpolate_at(joints.timestamp_ns, joints.position, clip.timestamps)
@@ -146,12 +170,12 @@ class ClipDataset(torch.utils.data.Dataset):
         if self.size is None or ep.info["color_codec"] == "h264":
             return 1
         w, h = ep.info["width"], ep.info["height"]
-        return max((r for r in (1, 2, 4, 8) if w // r >= self.size[0] and h // r >= self.size[1]), default=1)
+        return max((r for r in (1, 2, 4, 8) if h // r >= self.size[0] and w // r >= self.size[1]), default=1)
 
     def _colour(self, ep: Episode, stream: str, positions: np.ndarray, real: np.ndarray) -> torch.Tensor:
         """Decode (at reduced size when that still covers ``size``) and resize straight into the clip array."""
         reduce = self._reduce(ep)
-        w, h = self.size if self.size is not None else (ep.info["width"], ep.info["height"])
+        h, w = self.size if self.size is not None else (ep.info["height"], ep.info["width"])
         out = np.zeros((len(positions), h, w, 3), dtype=np.uint8)
         steps: dict[int, list[int]] = {}
         for step, p in enumerate(positions.tolist()):
@@ -174,7 +198,7 @@ class ClipDataset(torch.utils.data.Dataset):
         pairs = self._tables[episode]["pairs"]
         depth_idx = np.array([pairs.get(int(p), -1) if p >= 0 else -1 for p in positions])
         have = depth_idx >= 0
-        h, w = (self.size[1], self.size[0]) if self.size else (ep.info["height"], ep.info["width"])
+        h, w = self.size if self.size else (ep.info["height"], ep.info["width"])
         out = np.zeros((len(positions), 1, h, w), dtype=np.float32)
         if have.any():
             raw = ep.depth_at(depth_idx[have].tolist())

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from rsdata.annotations.attach import primary_stream, segments_of
-from rsdata.clips.index import Clip, build_index, from_frames_table
+from rsdata.clips.index import Clip, _frozen, build_index, from_frames_table, missing_before
 from rsdata.dataset import Dataset
 from rsdata.errors import DatasetError
 
@@ -27,7 +27,8 @@ def clips_of(tables: dict[str, dict[str, Any]], sampler: str, epoch: int = 0, **
     the clip's mean image when ``pad_with="mean"``).
     """
     if sampler == "segments":
-        return [c for t in tables.values() for c in segment_clips(t, params.get("length", 30))]
+        return [c for t in tables.values()
+                for c in segment_clips(t, params.get("length", 30), params.get("gap_policy", "drop"))]
     frames = [f for t in tables.values() for f in from_frames_table(t["rows"], t["stream"], label="command")]
     return build_index(frames, sampler=sampler, epoch=epoch, **params)  # type: ignore[arg-type]
 
@@ -39,9 +40,14 @@ def dataset_clips(root: str | Path, split: str | None = None, sampler: str | Non
     return clips_of(frames_tables(ds, split_episodes(ds, split)), chosen, **params)
 
 
-def segment_clips(table: dict[str, Any], length: int) -> list[Clip]:
-    """One clip per command segment of an episode (see :func:`clips_of`)."""
+def segment_clips(table: dict[str, Any], length: int, gap_policy: str = "drop") -> list[Clip]:
+    """One clip per command segment of an episode (see :func:`clips_of`).
+
+    A segment over a frame the device dropped is left out (``drop``) or kept with
+    the drop flagged (``pad``, ``allow``); missing frames are not re-inserted here.
+    """
     rows = table["rows"]
+    missing = missing_before(rows["timestamp_ns"].to_numpy(np.int64), rows["gap_before"].fillna(0).to_numpy(np.int64))
     numbers = np.where(rows["frame_counter"].isna(), rows["frame_index"], rows["frame_counter"]).astype(np.int64)
     positions_all = rows["frame_index"].to_numpy(np.int64)
     stamps_all = rows["timestamp_ns"].to_numpy(np.int64)
@@ -54,11 +60,16 @@ def segment_clips(table: dict[str, Any], length: int) -> list[Clip]:
             continue
         if len(inside) > length:
             inside = inside[np.linspace(0, len(inside) - 1, length).round().astype(int)]
+        dropped = missing[inside] > 0
+        dropped[0] = False  # a drop before the segment's first frame is outside the clip
+        if dropped.any() and gap_policy == "drop":
+            continue
         pad = length - len(inside)
         positions = np.concatenate([positions_all[inside], np.full(pad, -1, np.int64)])
         stamps = np.concatenate([stamps_all[inside], np.full(pad, stamps_all[inside[-1]], np.int64)])
         padded = np.concatenate([np.zeros(len(inside), bool), np.ones(pad, bool)])
-        out.append(Clip(table["episode"], positions, stamps, seg.text, np.zeros(length, bool), padded))
+        gaps = np.concatenate([dropped, np.zeros(pad, bool)])
+        out.append(Clip(table["episode"], _frozen(positions), _frozen(stamps), seg.text, _frozen(gaps), _frozen(padded)))
     return out
 
 

@@ -126,11 +126,17 @@ def _steps(ts: np.ndarray, miss: np.ndarray, pad: bool) -> tuple[np.ndarray, np.
     return rows, is_pad, stamps
 
 
+try:  # pandas' missing value, when labels come from a nullable string column
+    from pandas import NA as _NA
+except ImportError:  # pragma: no cover
+    _NA = object()
+
+
 def _label(labels: Sequence[Any] | None, row: int) -> str | None:
     if labels is None:
         return None
     value = labels[row]
-    if value is None or (isinstance(value, float) and np.isnan(value)):
+    if value is None or value is _NA or (isinstance(value, float) and np.isnan(value)):
         return None
     return str(value)
 

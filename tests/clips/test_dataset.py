@@ -66,7 +66,7 @@ def test_clip_frames_equal_the_frames_read_from_the_episode(dataset: Path) -> No
 
 @pytest.mark.parametrize("context", ["fork", "forkserver"])
 def test_two_workers_give_the_same_items_as_none(dataset: Path, context: str) -> None:
-    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(32, 24))
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(24, 32))
     serial = items(DataLoader(clips, batch_size=4, num_workers=0))
     parallel = items(DataLoader(clips, batch_size=4, num_workers=2, multiprocessing_context=context))
     assert same(serial, parallel)
@@ -106,14 +106,14 @@ def test_skip_sampling_is_seeded_and_reshuffled_per_epoch(dataset: Path) -> None
 
 
 def test_distributed_sampler_splits_the_clips_between_ranks(dataset: Path) -> None:
-    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(16, 12))
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(12, 16))
     ranks = [list(DistributedSampler(clips, num_replicas=2, rank=r, shuffle=False)) for r in (0, 1)]
     assert set(ranks[0]).isdisjoint(ranks[1]) or len(clips) % 2
     assert set(ranks[0]) | set(ranks[1]) == set(range(len(clips)))
 
 
 def test_joints_are_aligned_to_frame_times(dataset: Path, tmp_path: Path) -> None:
-    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(16, 12), streams=("color", "joints"))
+    clips = ClipDataset(dataset, clip_len=10, stride=5, size=(12, 16), streams=("color", "joints"))
     assert clips[0]["joints"].shape[0] == 10
 
 
@@ -125,10 +125,29 @@ def test_a_split_selects_its_episodes(dataset: Path) -> None:
 
 
 def test_iit_v2c_mode_one_clip_per_segment_short_ones_padded_with_the_mean_image(dataset: Path) -> None:
-    clips = ClipDataset(dataset, sampler="segments", clip_len=30, size=None, pad_with="mean")
+    clips = ClipDataset(dataset, sampler="segments", clip_len=30, size=None, pad_with="mean", gap_policy="allow")
     # take_a (frames 0..60): 0..24, 25..49, 50..60; take_b (0..44): 0..24, 25..44 — its 50..70 holds no frame
     assert len(clips) == 5 and all(c.positions.shape == (30,) for c in clips.clips)
+    assert sum(c.has_gap for c in clips.clips) == 1  # take_a's 25..49 spans its dropped frame 40
+    assert len(ClipDataset(dataset, sampler="segments", size=None)) == 4  # ... which gap_policy="drop" leaves out
     item = clips[0]
     assert int(item["mask"].sum()) == 25 and item["text"] == "wam move empty"
     mean = item["frames"][item["mask"]].float().mean(dim=0).round()
     assert torch.allclose(item["frames"][-1].float(), mean, atol=1)
+
+
+def test_set_epoch_reaches_persistent_workers_and_keeps_the_length(dataset: Path) -> None:
+    clips = ClipDataset(dataset, clip_len=8, stride=4, skip=3, seed=3, size=(12, 16), keep_unlabelled=True)
+    n = len(clips)
+    loader = DataLoader(clips, batch_size=4, num_workers=2, persistent_workers=True, multiprocessing_context="forkserver")
+    epoch0 = items(loader)
+    clips.set_epoch(1)
+    epoch1 = items(loader)
+    assert len(clips) == n and len(epoch0) == len(epoch1) == n
+    fresh = ClipDataset(dataset, clip_len=8, stride=4, skip=3, seed=3, size=(12, 16), keep_unlabelled=True)
+    fresh.set_epoch(1)
+    assert same(epoch1, [fresh[i] for i in range(n)])
+    assert not same(epoch0, epoch1)
+    sampler = DistributedSampler(clips, num_replicas=2, rank=0, shuffle=True)
+    sampler.set_epoch(1)
+    assert len(list(sampler)) == (n + 1) // 2

@@ -1,0 +1,73 @@
+"""``rsdata evaluate --predictions FILE [--predictions FILE2 ...] [--json | --markdown]``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+
+HELP = (
+    "Score caption predictions with the seven COCO-caption metrics (BLEU-1..4, METEOR, ROUGE-L, CIDEr; "
+    "pycocoevalcap, PTB tokenization; needs Java) and print one table per split, one row per "
+    "model/backbone, scores x100.\n\n"
+    "A predictions file is JSON Lines (.jsonl) or CSV (.csv) with id, reference and prediction "
+    "(optional split; several references: repeat the id or give a JSON list), or the 4-line .txt "
+    "blocks of robot_semantics/video2command (dashes, clip id, prediction, reference; "
+    "--txt-order reference-first for nqanh/video2command files). The label <model>[_<backbone>] is the "
+    "file's stem, or give LABEL=FILE.\n\n"
+    "--json prints, per file, the metrics by COCO name, unscaled (0..1, CIDEr 0..10).\n\n"
+    "Example: rsdata evaluate --predictions v2c_resnet50.jsonl "
+    "--predictions v2c_inception=runs/7/preds.txt\n\n"
+    "Example: rsdata evaluate --predictions preds.csv --json"
+)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command("evaluate", help=HELP)(evaluate_command)
+
+
+def _source(value: str) -> tuple[str | None, Path]:
+    """``FILE`` or ``LABEL=FILE`` (an existing file whose name holds ``=`` stays a file)."""
+    label, sep, path = value.partition("=")
+    if not sep or Path(value).exists() or not label:
+        return None, Path(value)
+    return label, Path(path)
+
+
+def evaluate_command(
+    predictions: list[str] = typer.Option(
+        ..., "--predictions", "-p", help="Predictions file, or LABEL=FILE; repeat for several."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the metrics by COCO name as JSON."),
+    as_markdown: bool = typer.Option(False, "--markdown", help="Print the tables as Markdown."),
+    txt_order: str = typer.Option(
+        "prediction-first",
+        "--txt-order",
+        help="Line order in .txt blocks: prediction-first or reference-first.",
+    ),
+    split: str = typer.Option("all", "--split", help="Split name for clips whose rows name none."),
+    per_clip: Path = typer.Option(None, "--per-clip", help="Also write per-clip scores here (JSON Lines)."),
+) -> None:
+    from rsdata.cli.app import fail
+    from rsdata.evaluate.predictions import TXT_ORDERS
+    from rsdata.evaluate.report import evaluate_files, markdown, rich_tables, to_json
+
+    if txt_order not in TXT_ORDERS:
+        fail(f"--txt-order must be one of {', '.join(TXT_ORDERS)}, not {txt_order!r}", 2)
+    results = evaluate_files([_source(p) for p in predictions], txt_order=txt_order, default_split=split)
+    if per_clip is not None:
+        with per_clip.open("w", encoding="utf-8") as f:
+            for r in results:
+                for clip, scores in r.overall.per_clip.items():
+                    f.write(json.dumps({"file": str(r.path), "id": clip, **scores}) + "\n")
+    if as_json:
+        typer.echo(json.dumps(to_json(results), indent=2))
+    elif as_markdown:
+        typer.echo(markdown(results))
+    else:
+        console = Console()
+        for table in rich_tables(results):
+            console.print(table)

@@ -1,0 +1,185 @@
+"""The seven COCO-caption metrics (BLEU-1..4, METEOR, ROUGE-L, CIDEr) through pycocoevalcap.
+
+Every pycocoevalcap scorer is ``compute_score(gts, res)`` with ``gts`` the references and ``res``
+the candidates; the robot_semantics / video2command scripts passed them swapped (see
+:mod:`rsdata.evaluate.predictions`), which changes BLEU (brevity penalty, clipping) and CIDEr (IDF
+comes from the references). Here references always go to ``gts``.
+
+Captions are tokenized with the Stanford PTBTokenizer jar that pycocoevalcap ships (lower-cased,
+punctuation dropped), like the COCO evaluation; it is run on stdin rather than through
+pycocoevalcap's wrapper, which writes a temporary file into the installed package. METEOR and the
+tokenizer need ``java`` on PATH. The METEOR JVM takes ~10 s to load its paraphrase tables, so one
+is started per process and reused.
+"""
+
+from __future__ import annotations
+
+import functools
+import shutil
+import subprocess
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rsdata.errors import RsdataError
+from rsdata.evaluate.predictions import Predictions
+
+METRICS = ("Bleu_1", "Bleu_2", "Bleu_3", "Bleu_4", "METEOR", "ROUGE_L", "CIDEr")
+_LINE_BREAKS = str.maketrans({c: " " for c in "\r\n\v\f\x1c\x1d\x1e\x85\u2028\u2029"})
+
+
+class EvaluationError(RsdataError):
+    """Predictions cannot be scored: Java or pycocoevalcap missing, a scorer failed, ids mismatch."""
+
+
+@dataclass
+class Scores:
+    """Corpus scores by COCO name (0..1, CIDEr 0..10) and the same metrics per clip id."""
+
+    corpus: dict[str, float]
+    per_clip: dict[str, dict[str, float]]
+    clips: int
+
+
+def require_java() -> str:
+    """The path of ``java``, or an :class:`EvaluationError` saying METEOR and PTBTokenizer need it."""
+    java = shutil.which("java")
+    if java is None:
+        raise EvaluationError(
+            "`java` not found on PATH: METEOR and the PTB tokenizer of pycocoevalcap are Java programs; "
+            "install a Java runtime (e.g. `apt-get install default-jre-headless`, Java 8 or newer)"
+        )
+    return java
+
+
+def _package_dir() -> Path:
+    try:
+        import pycocoevalcap
+    except ImportError:
+        raise EvaluationError("pycocoevalcap is not installed: pip install pycocoevalcap") from None
+    return Path(next(iter(pycocoevalcap.__path__)))  # a namespace package: no __file__
+
+
+def ptb_tokenize(captions: Sequence[str]) -> list[str]:
+    """Tokenize captions like COCO's PTBTokenizer: lower-case, PTB tokens, punctuation removed."""
+    from pycocoevalcap.tokenizer.ptbtokenizer import PUNCTUATIONS, STANFORD_CORENLP_3_4_1_JAR
+
+    if not captions:
+        return []
+    java = require_java()
+    jar = _package_dir() / "tokenizer" / STANFORD_CORENLP_3_4_1_JAR
+    text = "\n".join(c.translate(_LINE_BREAKS) for c in captions)
+    cmd = [
+        java,
+        "-cp",
+        str(jar),
+        "edu.stanford.nlp.process.PTBTokenizer",
+        "-preserveLines",
+        "-lowerCase",
+        "-encoding",
+        "utf-8",
+    ]
+    try:
+        done = subprocess.run(cmd, input=text.encode("utf-8"), capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        detail = getattr(exc, "stderr", b"") or b""
+        raise EvaluationError(
+            f"PTBTokenizer ({jar.name}) failed: {exc} {detail.decode(errors='replace')[-300:]}"
+        )
+    lines = done.stdout.decode("utf-8").split("\n")
+    if len(lines) == len(captions) + 1 and lines[-1] == "":
+        lines.pop()
+    if len(lines) != len(captions):
+        raise EvaluationError(f"PTBTokenizer returned {len(lines)} lines for {len(captions)} captions")
+    return [" ".join(w for w in line.rstrip().split(" ") if w not in PUNCTUATIONS) for line in lines]
+
+
+@functools.cache
+def _meteor() -> Any:
+    """One METEOR JVM per process (its start-up dominates the run time)."""
+    require_java()
+    _package_dir()
+    from pycocoevalcap.meteor.meteor import Meteor
+
+    return Meteor()
+
+
+def _meteor_score(gts: dict[str, list[str]], res: dict[str, list[str]]) -> tuple[float, list[float]]:
+    meteor = _meteor()
+    if meteor.meteor_p.poll() is not None:  # the JVM died (e.g. out of memory): start a new one
+        _meteor.cache_clear()
+        meteor = _meteor()
+    try:
+        score, scores = meteor.compute_score(gts, res)
+    except (ValueError, OSError) as exc:
+        _meteor.cache_clear()
+        raise EvaluationError(f"METEOR (java -jar meteor-1.5.jar) failed: {exc}") from None
+    return float(score), [float(s) for s in scores]
+
+
+def score_tokenized(gts: Mapping[str, Sequence[str]], res: Mapping[str, str]) -> Scores:
+    """Score already tokenized captions: ``gts`` = references per clip, ``res`` = the candidate."""
+    from pycocoevalcap.bleu.bleu import Bleu
+    from pycocoevalcap.cider.cider import Cider
+    from pycocoevalcap.rouge.rouge import Rouge
+
+    ids = list(gts)
+    g = {i: list(gts[i]) for i in ids}
+    r = {i: [res[i]] for i in ids}
+    corpus: dict[str, float] = {}
+    per_clip: dict[str, dict[str, float]] = {i: {} for i in ids}
+
+    def put(name: str, score: float, scores: Sequence[float]) -> None:
+        corpus[name] = float(score)
+        for i, s in zip(ids, scores, strict=True):
+            per_clip[i][name] = float(s)
+
+    bleu, bleus = Bleu(4).compute_score(g, r, verbose=0)
+    for n in range(4):
+        put(f"Bleu_{n + 1}", bleu[n], bleus[n])
+    put("METEOR", *_meteor_score(g, r))
+    put("ROUGE_L", *Rouge().compute_score(g, r))
+    put("CIDEr", *Cider().compute_score(g, r))
+    return Scores({m: corpus[m] for m in METRICS}, per_clip, len(ids))
+
+
+def score_captions(
+    references: Mapping[str, Sequence[str]], predictions: Mapping[str, str], tokenize: bool = True
+) -> Scores:
+    """The seven metrics for ``predictions`` (one caption per clip) against ``references``.
+
+    With ``tokenize`` the captions go through PTBTokenizer first (as in the COCO evaluation);
+    without it they must already be lower-case, space-separated tokens.
+    """
+    ids = list(references)
+    if not ids:
+        raise EvaluationError("nothing to score: no clips")
+    if set(ids) != set(predictions):
+        missing = sorted(set(ids) - set(predictions))[:5]
+        extra = sorted(set(predictions) - set(ids))[:5]
+        raise EvaluationError(
+            f"references and predictions name different clips "
+            f"(no prediction: {missing}; no reference: {extra})"
+        )
+    empty = [i for i in ids if not references[i]]
+    if empty:
+        raise EvaluationError(f"clips without a reference: {empty[:5]}")
+    refs = {i: [str(s) for s in references[i]] for i in ids}
+    preds = {i: str(predictions[i]) for i in ids}
+    if tokenize:
+        flat = [s for i in ids for s in refs[i]] + [preds[i] for i in ids]
+        tokens = iter(ptb_tokenize(flat))
+        refs = {i: [next(tokens) for _ in refs[i]] for i in ids}
+        preds = {i: next(tokens) for i in ids}
+    else:
+        require_java()  # METEOR
+    return score_tokenized(refs, preds)
+
+
+def score_predictions(predictions: Predictions, ids: Sequence[str] | None = None) -> Scores:
+    """Score a :class:`Predictions` file (or the ``ids`` subset of it)."""
+    chosen = list(predictions.predictions) if ids is None else list(ids)
+    return score_captions(
+        {i: predictions.references[i] for i in chosen}, {i: predictions.predictions[i] for i in chosen}
+    )
