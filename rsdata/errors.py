@@ -46,3 +46,7 @@ class DatasetError(RsdataError):
 
 class OntologyError(RsdataError):
     """An ontology file cannot be read, parsed, or its owl:imports resolved offline."""
+
+
+class EvaluationError(RsdataError):
+    """Predictions cannot be scored: Java or pycocoevalcap missing, a scorer failed, ids mismatch."""

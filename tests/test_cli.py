@@ -11,7 +11,7 @@ import pytest
 
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
-COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "demo"]
+COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "evaluate", "demo"]
 
 
 def rsdata(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

@@ -22,15 +22,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rsdata.errors import RsdataError
+from rsdata.errors import EvaluationError
 from rsdata.evaluate.predictions import Predictions
 
 METRICS = ("Bleu_1", "Bleu_2", "Bleu_3", "Bleu_4", "METEOR", "ROUGE_L", "CIDEr")
 _LINE_BREAKS = str.maketrans({c: " " for c in "\r\n\v\f\x1c\x1d\x1e\x85\u2028\u2029"})
 
-
-class EvaluationError(RsdataError):
-    """Predictions cannot be scored: Java or pycocoevalcap missing, a scorer failed, ids mismatch."""
 
 
 @dataclass
