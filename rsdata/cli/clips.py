@@ -45,13 +45,13 @@ def clips_command(
         dataset, split, sampler, length=clip_len, stride=stride, skip=skip, seed=seed, gap_policy=gap_policy,
         keep_unlabelled=unlabelled,
     )
+    from rsdata.annotations.attach import frame_numbers, primary_stream
     from rsdata.dataset import Dataset
 
-    counters = {}
-    for ep in {c.episode for c in clips}:
-        rows_ = Dataset(dataset).episode(ep).stream_frames("color" if "color" in {
-            s["name"] for s in Dataset(dataset).episode(ep).info["streams"]} else "depth")
-        counters[ep] = dict(zip(rows_["frame_index"].astype(int), rows_["frame_counter"].fillna(-1).astype(int), strict=True))
+    ds, counters = Dataset(dataset), {}
+    for name in {c.episode for c in clips}:  # frame_index -> the source's frame number, as labels use
+        rows_ = ds.episode(name).stream_frames(primary_stream(ds.episode(name)))
+        counters[name] = dict(zip(rows_["frame_index"].astype(int), frame_numbers(rows_).tolist(), strict=True))
     rows = [
         {
             "episode": c.episode,
