@@ -1,0 +1,165 @@
+"""Shared parts of the video-to-command models: config, decoder, attention, loss, registry.
+
+Every model reads frozen CNN feature maps ``[B, T, C, h, w]`` (e.g. ResNet50's last
+conv layer, ``C=2048, h=w=7``) and emits command token ids (``rsdata.clips.tokens``).
+``forward`` is teacher-forced and returns ``(log-probs [B, L-1, V], attention)``;
+``attention`` is ``[B, T, h*w]`` (each frame's weights over its grid) or ``None``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from rsdata.clips.tokens import BOS, EOS, MAX_WORDS, PAD
+
+State = tuple[Tensor, Tensor]  # LSTM (h, c), each [B, hidden]
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes of a model; ``vocab_size`` is ``len(tokenizer.itos)``."""
+
+    feature_channels: int
+    vocab_size: int
+    hidden: int = 256
+    embed: int = 256
+    attention: int = 256  # size of the additive-attention projection
+    max_len: int = MAX_WORDS + 2  # token length: <bos> + 10 words + <eos>
+    dropout: float = 0.0
+
+
+def masked_nll(logprobs: Tensor, tokens: Tensor) -> Tensor:
+    """Mean NLL of ``tokens[:, 1:]`` under ``logprobs [B, L-1, V]``, ignoring ``<pad>``."""
+    target = tokens[:, 1:]
+    return F.nll_loss(logprobs.reshape(-1, logprobs.size(-1)), target.reshape(-1), ignore_index=PAD)
+
+
+class SpatialAttention(nn.Module):
+    """Additive (Bahdanau) attention over a frame's ``h*w`` grid, conditioned on a query.
+
+    ``e_i = v^T tanh(W_f f_i + W_q q)``, ``alpha = softmax(e)`` over the grid; the query is
+    the encoder's previous hidden state, so *where* to look depends on what was read so far.
+    """
+
+    def __init__(self, channels: int, query: int, size: int) -> None:
+        super().__init__()
+        self.feat = nn.Linear(channels, size)
+        self.query = nn.Linear(query, size, bias=False)
+        self.score = nn.Linear(size, 1, bias=False)
+
+    def forward(self, grid: Tensor, query: Tensor) -> tuple[Tensor, Tensor]:
+        """``grid [B, N, C]``, ``query [B, Q]`` → (context ``[B, C]``, weights ``[B, N]``)."""
+        e = self.score(torch.tanh(self.feat(grid) + self.query(query).unsqueeze(1))).squeeze(-1)
+        alpha = torch.softmax(e, dim=-1)
+        return torch.bmm(alpha.unsqueeze(1), grid).squeeze(1), alpha
+
+
+class Decoder(nn.Module):
+    """Word embedding + LSTMCell + linear output; optional fixed context fed at every step."""
+
+    def __init__(self, config: ModelConfig, context: int = 0) -> None:
+        super().__init__()
+        self.config, self.context = config, context
+        self.embed = nn.Embedding(config.vocab_size, config.embed, padding_idx=PAD)
+        self.cell = nn.LSTMCell(config.embed + context, config.hidden)
+        self.out = nn.Linear(config.hidden, config.vocab_size)
+        self.drop = nn.Dropout(config.dropout)
+
+    def step(self, word: Tensor, state: State, context: Tensor | None) -> tuple[Tensor, State]:
+        """One word ``[B]`` → (log-probs ``[B, V]``, new state)."""
+        x = self.drop(self.embed(word))
+        if self.context:
+            assert context is not None, "this decoder needs a context vector"
+            x = torch.cat([x, context], dim=-1)
+        h, c = self.cell(x, state)
+        return F.log_softmax(self.out(self.drop(h)), dim=-1), (h, c)
+
+    def forward(self, tokens: Tensor, state: State, context: Tensor | None = None) -> Tensor:
+        """Teacher forcing: inputs ``tokens[:, :-1]`` → log-probs ``[B, L-1, V]``."""
+        steps = []
+        for t in range(tokens.size(1) - 1):
+            logp, state = self.step(tokens[:, t], state, context)
+            steps.append(logp)
+        return torch.stack(steps, dim=1)
+
+    @torch.no_grad()
+    def generate(self, state: State, context: Tensor | None = None, max_len: int | None = None) -> Tensor:
+        """Greedy ids ``[B, max_len]`` after ``<bos>``; ``<pad>`` after each row's ``<eos>``."""
+        max_len = max_len or self.config.max_len
+        batch = state[0].size(0)
+        word = torch.full((batch,), BOS, dtype=torch.long, device=state[0].device)
+        out = torch.full((batch, max_len), PAD, dtype=torch.long, device=word.device)
+        done = torch.zeros(batch, dtype=torch.bool, device=word.device)
+        for t in range(max_len):
+            logp, state = self.step(word, state, context)
+            word = logp.argmax(-1)
+            out[:, t] = torch.where(done, torch.full_like(word, PAD), word)
+            done |= word == EOS
+            if bool(done.all()):
+                break
+        return out
+
+
+class CommandModel(nn.Module):
+    """Base: a subclass's ``encode`` gives the decoder's start state, context and attention."""
+
+    decoder: Decoder  # set by every subclass
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+
+    def encode(self, features: Tensor) -> tuple[State, Tensor | None, Tensor | None]:
+        """``[B, T, C, h, w]`` → (decoder state, per-step context or None, attention or None)."""
+        raise NotImplementedError
+
+    def forward(self, features: Tensor, tokens: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Teacher-forced log-probs ``[B, L-1, V]`` and attention ``[B, T, h*w]`` (or None)."""
+        state, context, attention = self.encode(features)
+        return self.decoder(tokens, state, context), attention
+
+    @torch.no_grad()
+    def generate(self, features: Tensor, max_len: int | None = None) -> Tensor:
+        """Greedy command ids ``[B, max_len]`` (first word first, ``<bos>`` not included)."""
+        state, context, _ = self.encode(features)
+        return self.decoder.generate(state, context, max_len)
+
+
+def pooled(features: Tensor) -> Tensor:
+    """Global average pool of each frame's map: ``[B, T, C, h, w]`` → ``[B, T, C]``."""
+    return features.mean(dim=(-2, -1))
+
+
+MODELS: dict[str, type[CommandModel]] = {}
+_MODULES = ("ednet", "seq2seq", "attn_seq2seq", "attn_convlstm")
+
+
+def register(name: str) -> Callable[[type[CommandModel]], type[CommandModel]]:
+    """Class decorator: make a model buildable by ``build_model(name, ...)``."""
+
+    def add(cls: type[CommandModel]) -> type[CommandModel]:
+        MODELS[name] = cls
+        return cls
+
+    return add
+
+
+def model_names() -> list[str]:
+    """Every registered model name (imports the model modules)."""
+    for module in _MODULES:
+        importlib.import_module(f"rsdata.models.{module}")
+    return sorted(MODELS)
+
+
+def build_model(name: str, config: ModelConfig) -> CommandModel:
+    """The model called ``name`` (e.g. ``"attn-seq2seq-cat"``) built with ``config``."""
+    names = model_names()
+    if name not in MODELS:
+        raise KeyError(f"unknown model {name!r}; known: {', '.join(names)}")
+    return MODELS[name](config)
