@@ -1,0 +1,101 @@
+"""``rsdata train DATASET`` and ``rsdata predict DATASET --checkpoint CKPT``."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+TRAIN_HELP = """Train a video-to-command model (thesis schedule by default: Adam 1e-4, x0.1 after epochs 5 and 35,
+50 epochs, batch 16, grad-norm clip 5). Writes OUT/last.pt after every epoch, OUT/metrics.jsonl and OUT/config.json.
+
+Examples:
+
+  rsdata train my_dataset --out runs/a
+
+  rsdata train my_dataset --config train.toml --set epochs=10 --set size=64,64 --set split=none
+
+  rsdata train my_dataset --set input=features:resnet50 --out runs/r50
+
+  rsdata train my_dataset --resume runs/a/last.pt --set epochs=60
+
+  torchrun --nproc-per-node 2 -m rsdata train my_dataset --out runs/ddp
+"""
+
+PREDICT_HELP = """Greedy-decode every clip with a trained checkpoint; writes JSON Lines (id, reference, prediction,
+episode) that `rsdata evaluate` scores.
+
+Examples:
+
+  rsdata predict my_dataset --checkpoint runs/a/last.pt --out preds.jsonl --split test
+"""
+
+
+def register(app: typer.Typer) -> None:
+    """Add the commands to ``app``."""
+    app.command("train", help=TRAIN_HELP)(train_command)
+    app.command("predict", help=PREDICT_HELP)(predict_command)
+
+
+def _bar(console: Console) -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[info]}"),
+                    TimeElapsedColumn(), console=console, transient=False)
+
+
+def train_command(
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    config_file: Path | None = typer.Option(None, "--config", help="TOML or JSON file of TrainConfig keys."),
+    sets: list[str] = typer.Option([], "--set", help="Override a config key: key=value (repeatable)."),
+    out: Path | None = typer.Option(None, "--out", help="Output folder (overrides the config's `out`)."),
+    resume: Path | None = typer.Option(None, "--resume", help="Continue from this checkpoint (its config unless --config)."),
+    strict: bool = typer.Option(False, "--strict", help="A checkpoint from another dataset version is an error."),
+) -> None:
+    from rsdata.training.checkpoint import load_checkpoint
+    from rsdata.training.config import TrainConfig, load_config
+    from rsdata.training.loop import train
+
+    if config_file is None and resume is not None:
+        config = TrainConfig.from_dict(load_checkpoint(resume)["config"], str(resume)).updated(sets)
+    else:
+        config = load_config(config_file, sets)
+    if out is not None:
+        config = dataclasses.replace(config, out=str(out))
+    console = Console()
+    console.print(f"[bold]train[/] {config.model} on {dataset} ({config.input}), {config.epochs} epochs -> {config.out}",
+                  highlight=False)
+    with _bar(console) as bar:
+        task = bar.add_task("epoch", total=None, info="")
+
+        def show(event: dict[str, Any]) -> None:
+            if event.get("done"):
+                console.print(f"epoch {event['epoch']}/{event['epochs']}  loss {event['loss']:.4f}  lr {event['lr']:.2g}  "
+                              f"{event['clips_per_s']:.1f} clips/s", highlight=False)
+            else:
+                bar.update(task, description=f"epoch {event['epoch']}/{event['epochs']}", total=event["batches"],
+                           completed=event["batch"], info=f"loss {event['loss']:.4f}")
+
+        last = train(dataset, config, resume=resume, progress=show, strict=strict)
+    console.print(f"checkpoint: {last}", highlight=False)
+
+
+def predict_command(
+    dataset: Path = typer.Argument(..., help="Dataset folder."),
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint written by `rsdata train`."),
+    out: Path = typer.Option(..., "--out", help="Predictions file to write (.jsonl)."),
+    split: str | None = typer.Option(None, "--split", help="Split to predict (default: every episode)."),
+    device: str = typer.Option("auto", "--device", help="cpu, cuda, cuda:1 or auto."),
+    strict: bool = typer.Option(False, "--strict", help="A checkpoint from another dataset version is an error."),
+) -> None:
+    from rsdata.training.loop import predict, write_predictions
+
+    console = Console(stderr=True)
+    with _bar(console) as bar:
+        task = bar.add_task("predict", total=None, info="")
+        rows = predict(dataset, checkpoint, split=split, device=device, strict=strict,
+                       progress=lambda e: bar.update(task, total=e["batches"], completed=e["batch"]))
+    write_predictions(rows, out)
+    console.print(f"{len(rows)} predictions -> {out}", highlight=False)

@@ -1,0 +1,125 @@
+"""``TrainConfig``: every training setting, defaulting to the thesis schedule; TOML/JSON + ``--set`` overrides.
+
+Thesis schedule: Adam, lr 1e-4, ×0.1 after epochs 5 and 35, 50 epochs, batch 16,
+gradient-norm clipping at 5, 30-frame clips with stride 15.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+import types
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rsdata.errors import RsdataError
+
+
+class TrainingError(RsdataError):
+    """A bad training config, checkpoint or input."""
+
+
+@dataclass
+class TrainConfig:
+    """Settings of one training run (see the module docstring for the defaults' origin)."""
+
+    model: str = "attn-seq2seq"
+    hidden: int = 256  # LSTM size; word embedding and attention projection use it too
+    dropout: float = 0.0
+    optimizer: str = "adam"
+    lr: float = 1e-4
+    milestones: tuple[int, ...] = (5, 35)  # MultiStepLR: lr × gamma after these epochs
+    gamma: float = 0.1
+    epochs: int = 50
+    batch_size: int = 16
+    clip_grad: float = 5.0  # max gradient norm; 0 disables clipping
+    clip_len: int = 30
+    stride: int = 15
+    skip: int = 0
+    seed: int = 0
+    split: str | None = "train"  # None: every episode
+    eval_split: str | None = "test"
+    input: str = "pixels"  # "pixels" or "features:<backbone>"
+    size: tuple[int, int] = (112, 112)  # (H, W) frames are resized to, for "pixels"
+    pixel_channels: int = 64  # channels of the tiny CNN's feature maps
+    num_workers: int = 0
+    device: str = "auto"  # "auto": cuda when available
+    out: str = "runs/train"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain python types only (tuples become lists), safe for ``torch.load(weights_only=True)``."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], source: str = "config") -> TrainConfig:
+        """Build from a mapping, converting each value to its field's type; unknown keys are an error."""
+        hints = typing.get_type_hints(cls)
+        unknown = sorted(set(values) - set(hints))
+        if unknown:
+            raise TrainingError(f"unknown config key(s) {', '.join(unknown)}; known: {', '.join(hints)}", source)
+        return cls(**{k: convert(k, v, hints[k], source) for k, v in values.items()})
+
+    def updated(self, overrides: list[str], source: str = "--set") -> TrainConfig:
+        """A copy with ``key=value`` strings applied (typed by the fields)."""
+        values = self.to_dict()
+        for item in overrides:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise TrainingError(f"expected key=value, got {item!r}", source)
+            values[key.strip()] = value.strip()
+        return TrainConfig.from_dict(values, source)
+
+
+_NONE = ("", "none", "null", "all")
+
+
+def convert(key: str, value: Any, kind: Any, source: str = "config") -> Any:
+    """``value`` (from TOML/JSON or a ``--set`` string) as type ``kind``."""
+    try:
+        return _convert(value, kind)
+    except (ValueError, TypeError, json.JSONDecodeError) as exc:
+        raise TrainingError(f"{key}: cannot read {value!r} as {kind}: {exc}", source) from None
+
+
+def _convert(value: Any, kind: Any) -> Any:
+    args = typing.get_args(kind)
+    if isinstance(kind, types.UnionType) or typing.get_origin(kind) is typing.Union:
+        if value is None or (isinstance(value, str) and value.strip().lower() in _NONE):
+            return None
+        return _convert(value, next(a for a in args if a is not type(None)))
+    if typing.get_origin(kind) is tuple:
+        if isinstance(value, str):
+            text = value.strip()
+            value = json.loads(text) if text.startswith("[") else [v for v in text.replace("x", ",").split(",") if v.strip()]
+        items = [_convert(v, args[0]) for v in value]
+        if args and args[-1] is not Ellipsis and len(items) != len(args):
+            raise ValueError(f"expected {len(args)} values")
+        return tuple(items)
+    if kind is bool:
+        if isinstance(value, str):
+            if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError("expected true or false")
+            return value.lower() in ("true", "1", "yes")
+        return bool(value)
+    if kind is int and isinstance(value, float) and not value.is_integer():
+        raise ValueError("not an integer")
+    return kind(value)
+
+
+def load_config(path: Path | None = None, overrides: list[str] | None = None) -> TrainConfig:
+    """Defaults, then a TOML/JSON file (flat, or under a ``[train]`` table), then ``key=value`` overrides."""
+    config = TrainConfig()
+    if path is not None:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+            values = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+        except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+            raise TrainingError(f"cannot parse: {exc}", path) from None
+        if isinstance(values.get("train"), dict) and len(values) == 1:
+            values = values["train"]
+        config = TrainConfig.from_dict({**config.to_dict(), **values}, str(path))
+    return config.updated(overrides or [])
