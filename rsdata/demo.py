@@ -130,3 +130,44 @@ def run_demo(workdir: Path, workers: int = 2) -> tuple[IngestReport, str | None,
     if bag_result is not None and bag_result.status == "ingested":
         note = attach_joints(dataset, episode, log)
     return report, note, dataset_info(dataset)
+
+
+@dataclass
+class TrainStory:
+    """The demo's learning round: a tiny model trained on the sample, then scored."""
+
+    checkpoint: Path
+    predictions: Path
+    clips: int
+    first_loss: float
+    last_loss: float
+    scores: dict[str, float] | None  # None when Java or pycocoevalcap is missing
+    note: str = ""
+
+
+def train_and_evaluate(dataset: Path, workdir: Path, epochs: int = 8) -> TrainStory:
+    """Train a tiny attn-seq2seq from pixels for a few epochs on the sample, predict, and score it."""
+    import json
+
+    from rsdata.errors import RsdataError
+    from rsdata.training.config import TrainConfig
+    from rsdata.training.loop import predict, train, write_predictions
+
+    config = TrainConfig(
+        model="attn-seq2seq", hidden=32, clip_len=8, stride=4, epochs=epochs, batch_size=4, lr=3e-3,
+        milestones=(epochs,), split=None, eval_split=None, size=(48, 64), pixel_channels=16, device="cpu",
+        out=str(workdir / "run"),
+    )
+    checkpoint = train(dataset, config)
+    losses = [json.loads(line)["loss"] for line in (workdir / "run" / "metrics.jsonl").read_text().splitlines()]
+    rows = predict(dataset, checkpoint, device="cpu")
+    predictions = write_predictions(rows, workdir / "run" / "predictions.jsonl")
+    try:
+        from rsdata.evaluate.metrics import score_predictions
+        from rsdata.evaluate.predictions import read_predictions
+
+        scores: dict[str, float] | None = score_predictions(read_predictions(predictions)).corpus
+        note = ""
+    except (RsdataError, ImportError) as exc:
+        scores, note = None, f"not scored: {exc}"
+    return TrainStory(checkpoint, predictions, len(rows), losses[0], losses[-1], scores, note)

@@ -11,7 +11,8 @@ import pytest
 
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
-COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "evaluate", "demo"]
+COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "train", "predict",
+            "evaluate", "demo"]
 
 
 def rsdata(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -72,6 +73,7 @@ def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
     assert kinds["realsense-ros1"]["joint_samples"] > 0  # the WAM log was attached to the bag's episode
     assert "command.txt:5: `plastic_botle` is not in the vocabulary" in done.stdout
     assert "fixed: wam grasp plastic_bottle" in done.stdout and "after the fix: no errors" in done.stdout
+    assert "clips predicted" in done.stdout  # a tiny model trained on the sample and predicted its clips
     again = rsdata("demo", "--out", str(tmp_path / "demo"))
     assert again.returncode == 0 and again.stdout.count("skipped") == 4
 

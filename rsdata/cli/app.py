@@ -47,7 +47,19 @@ def fail(message: str, code: int = 1) -> None:
 
 
 def _register() -> None:
-    from rsdata.cli import annotate, attach, clips, demo, evaluate, info, ingest, splits, train, validate, vocab
+    from rsdata.cli import (
+        annotate,
+        attach,
+        clips,
+        demo,
+        evaluate,
+        info,
+        ingest,
+        splits,
+        train,
+        validate,
+        vocab,
+    )
 
     for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, train, evaluate, demo):
         command.register(app)

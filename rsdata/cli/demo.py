@@ -55,5 +55,19 @@ def demo_command(
                   "padded; `rsdata clips` lists them)")
     for c in clips[:3]:
         console.print(f"  {c.episode} frames {c.start}..{c.end}: {c.label}", highlight=False)
+    try:
+        from rsdata.demo import train_and_evaluate
+    except ImportError:  # torch is an optional dependency
+        console.print("\n[yellow]training skipped[/]: install the torch extra (`pip install -e '.[torch]'`)")
+    else:
+        console.print("\n[bold]training[/]: a tiny attn-seq2seq from pixels, 8 epochs on the sample's labelled clips (CPU)")
+        run = train_and_evaluate(out / "dataset", out)
+        console.print(f"  loss {run.first_loss:.2f} → {run.last_loss:.2f}; {run.clips} clips predicted: {run.predictions}",
+                      highlight=False)
+        if run.scores:
+            shown = ", ".join(f"{k} {v:.3f}" for k, v in run.scores.items())
+            console.print(f"  evaluate (COCO caption metrics): {shown}", highlight=False)
+        else:
+            console.print(f"  [yellow]{run.note}[/]", highlight=False)
     if report.failed or story.after:
         raise typer.Exit(1)
