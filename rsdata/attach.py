@@ -18,7 +18,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rsdata.commit import commit_revision, dataset_lock, folder_files
+from rsdata.commit import carry_files, commit_revision, dataset_lock, folder_files
 from rsdata.converters import registry
 from rsdata.dataset import Dataset, Episode
 from rsdata.errors import DatasetError, SourceError
@@ -68,9 +68,7 @@ def attach_locked(dataset: Path, episode: str, source: Path, recording: Recordin
     tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
     tmp.mkdir()
     try:
-        for name in (TABLE_FILES["frames"], TABLE_FILES["imu"]):
-            if (ep.dir / name).exists():
-                shutil.copy2(ep.dir / name, tmp / name)
+        carry_files(ep.entry, ep.dir, tmp, {MCAP, TABLE_FILES["joints"], TABLE_FILES["episode"]})
         rewrite_mcap(
             ep.mcap_path, tmp / MCAP, {mcap_streams.JOINTS_TOPIC}, lambda channels, side: add_joints(side, channels, joints)
         )

@@ -92,6 +92,16 @@ def folder_files(folder: Path) -> dict[str, FileEntry]:
     return files
 
 
+def carry_files(entry: EpisodeEntry, source: Path, tmp: Path, replaced: set[str]) -> None:
+    """Copy every file of a committed episode into its next revision, except those being rewritten.
+
+    A new revision must keep what other stages added (joints, labels, features).
+    """
+    for name in entry.files:
+        if name not in replaced:
+            shutil.copy2(source / name, tmp / name)
+
+
 def commit_revision(dataset: Path, manifest: Manifest, tmp: Path, entry: EpisodeEntry) -> EpisodeEntry:
     """Rename a finished folder into place as the episode's next revision and list it.
 

@@ -50,3 +50,7 @@ class OntologyError(RsdataError):
 
 class EvaluationError(RsdataError):
     """Predictions cannot be scored: Java or pycocoevalcap missing, a scorer failed, ids mismatch."""
+
+
+class WeightsError(RsdataError):
+    """A backbone weights file does not load or does not fit the backbone."""

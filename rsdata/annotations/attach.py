@@ -24,7 +24,7 @@ import pyarrow.parquet as pq
 from foxglove_schemas_protobuf.Event_pb2 import Event
 
 from rsdata.annotations.records import ERROR, Finding, ParseResult, Segment
-from rsdata.commit import commit_revision, folder_files
+from rsdata.commit import carry_files, commit_revision, folder_files
 from rsdata.dataset import Dataset, Episode
 from rsdata.errors import DatasetError
 from rsdata.format import layout, mcap_streams, tables
@@ -147,9 +147,7 @@ def label_episode_locked(
     tmp = layout.episodes_root(dataset) / layout.temp_dir_name(episode, uuid.uuid4().hex[:8])
     tmp.mkdir()
     try:
-        for name in ("episode", "joints", "imu"):
-            if (ep.dir / TABLE_FILES[name]).exists():
-                shutil.copy2(ep.dir / TABLE_FILES[name], tmp / TABLE_FILES[name])
+        carry_files(ep.entry, ep.dir, tmp, {MCAP, TABLE_FILES["frames"], TABLE_FILES["segments"]})
         pq.write_table(pa.Table.from_pandas(frames, schema=tables.FRAMES, preserve_index=False), tmp / TABLE_FILES["frames"])
         pq.write_table(_segments_table(episode, merged), tmp / TABLE_FILES["segments"])
         rewrite_mcap(ep.mcap_path, tmp / MCAP, {mcap_streams.LABELS_TOPIC}, _add_events(_events(ep, stream, merged)))

@@ -53,6 +53,7 @@ def _register() -> None:
         clips,
         demo,
         evaluate,
+        features,
         info,
         ingest,
         splits,
@@ -61,7 +62,7 @@ def _register() -> None:
         vocab,
     )
 
-    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, train, evaluate, demo):
+    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, evaluate, demo):
         command.register(app)
 
 
