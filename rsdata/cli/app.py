@@ -50,6 +50,7 @@ def _register() -> None:
     from rsdata.cli import (
         annotate,
         attach,
+        attention,
         clips,
         demo,
         evaluate,
@@ -62,7 +63,7 @@ def _register() -> None:
         vocab,
     )
 
-    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, evaluate, demo):
+    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, attention, evaluate, demo):
         command.register(app)
 
 

@@ -153,3 +153,22 @@ def test_features_input_reads_by_frame_index(dataset: Path, tmp_path: Path, monk
     last = train(dataset, tiny(tmp_path, input="features:fake", epochs=2))
     assert sorted(set(seen)) == sorted(VIDEOS) and load_checkpoint(last)["epoch"] == 2
     assert len(predict(dataset, last, device="cpu")) == 15
+
+
+def test_attention_maps_go_into_an_mcap_copy_and_an_overlay_video(trained: Path, dataset: Path, tmp_path: Path) -> None:
+    import av
+    from mcap.reader import make_reader
+
+    from rsdata.training.attention import TOPIC, write_attention
+
+    n = write_attention(dataset, trained, VIDEOS[0], tmp_path / "att.mcap", tmp_path / "att.mp4", device="cpu")
+    assert n == 12  # every colour frame of the episode is in some clip
+    with (tmp_path / "att.mcap").open("rb") as handle:
+        reader = make_reader(handle)
+        topics = {}
+        for schema, channel, _m in reader.iter_messages():
+            topics.setdefault(channel.topic, [schema.name, 0])[1] += 1
+    assert topics[TOPIC] == ["foxglove.CompressedImage", 12]
+    assert topics["/color/image"][1] == 12  # the episode's own streams are kept
+    with av.open(str(tmp_path / "att.mp4")) as video:
+        assert sum(1 for _ in video.decode(video=0)) == 12
