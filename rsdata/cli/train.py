@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 from typing import Any
 
@@ -64,7 +65,8 @@ def train_command(
         config = load_config(config_file, sets)
     if out is not None:
         config = dataclasses.replace(config, out=str(out))
-    console = Console()
+    # Under torchrun only rank 0 talks; the other ranks train silently.
+    console = Console(quiet=int(os.environ.get("RANK", "0")) != 0)
     console.print(f"[bold]train[/] {config.model} on {dataset} ({config.input}), {config.epochs} epochs -> {config.out}",
                   highlight=False)
     with _bar(console) as bar:
