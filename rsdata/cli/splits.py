@@ -22,7 +22,8 @@ HELP = (
     "declarative rules, store them in the manifest, and print videos and images per split and manipulator. "
     "SPLIT is a split of the rules or `all`; every split is computed and written either way.\n\n"
     "--check runs the leakage checks (an episode in two splits, an episode in no split, an unknown-split "
-    "object in train) and exits 1 on a leak, 0 when clean.\n\n"
+    "object in train) and exits 1 on a leak, 0 when clean; leaking splits are never stored. "
+    "--stored checks the splits already in the dataset (what ClipDataset reads) instead of recomputing them.\n\n"
     "Example: rsdata splits all my_dataset --check\n\n"
     "Example: rsdata splits unknown my_dataset --rules my_rules.toml --no-write --json"
 )
@@ -40,6 +41,7 @@ def splits_command(
     check: bool = typer.Option(False, "--check", help="Run the leakage checks; exit 1 on a leak."),
     as_json: bool = typer.Option(False, "--json", help="Print as JSON."),
     write: bool = typer.Option(True, "--write/--no-write", help="Store the splits in the dataset's manifest."),
+    stored: bool = typer.Option(False, "--stored", help="Check (and print) the stored splits; nothing is written."),
 ) -> None:
     from rsdata.splits.api import compute_splits, write_splits
     from rsdata.splits.leaks import check_leaks
@@ -51,6 +53,16 @@ def splits_command(
         raise ProfileError(f"no split `{split}` in the rules (splits: {', '.join(loaded.splits)}, or all)",
                            loaded.path)
     assignment = compute_splits(dataset, loaded)
+    if stored:
+        from dataclasses import replace
+
+        from rsdata.dataset import Dataset
+
+        kept = Dataset(dataset).manifest.splits
+        if not kept:
+            raise ProfileError("the dataset holds no splits yet: run `rsdata splits all DATASET`", dataset)
+        assignment = replace(assignment, splits={name: tuple(sorted(e["episodes"])) for name, e in kept.items()})
+        write = False
     findings = check_leaks(assignment) if check else None
     write = write and not findings  # leaking splits are never stored
     only = None if split == "all" else split
