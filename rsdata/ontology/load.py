@@ -328,8 +328,8 @@ def _analyse(onto: Ontology, source: str) -> tuple[Vocabulary, Commonsense]:
 
 
 @functools.lru_cache(maxsize=32)
-def _analyse_file(path: str, mtime_ns: int, size: int) -> tuple[Vocabulary, Commonsense]:
-    """Load once per (resolved path, mtime, size): repeated validation is fast."""
+def _analyse_file(path: str, stamps: tuple[tuple[str, int, int], ...]) -> tuple[Vocabulary, Commonsense]:
+    """Load once per (path, mtime and size of it and of every file it imports): repeated validation is fast."""
     return _analyse(load_ontology(path), path)
 
 
@@ -339,8 +339,9 @@ def _both(source: str | Path | Ontology) -> tuple[Vocabulary, Commonsense]:
     resolved = Path(source).resolve()
     if not resolved.is_file():
         raise OntologyError("no such ontology file", resolved)
-    stat = resolved.stat()
-    return _analyse_file(str(resolved), stat.st_mtime_ns, stat.st_size)
+    files = [resolved, *(f for _iri, f in _plan(resolved)[1])]
+    stamps = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+    return _analyse_file(str(resolved), stamps)
 
 
 def vocabulary(source: str | Path | Ontology) -> Vocabulary:
