@@ -253,7 +253,8 @@ def _build_vocabulary(onto: Ontology, source: str) -> tuple[Vocabulary, dict[str
         words.setdefault(word, EXPECTED[word])
     vocab = Vocabulary(words=types.MappingProxyType(words),
                        concepts=types.MappingProxyType({w: e.name for w, e in named.items()}),
-                       aliases=types.MappingProxyType(aliases), source=source, missing=missing)
+                       aliases=types.MappingProxyType(aliases), source=source, missing=missing,
+                       properties=frozenset(p.name for p in props), classes=frozenset(c.name for c in classes))
     return vocab, named
 
 

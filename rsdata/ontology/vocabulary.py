@@ -33,6 +33,8 @@ class Vocabulary:
     aliases: Mapping[str, str] = field(default_factory=dict)
     source: str = ""
     missing: tuple[str, ...] = ()  # expected command words the ontology does not name
+    properties: frozenset[str] = frozenset()  # object property names (the relations of kb triples)
+    classes: frozenset[str] = frozenset()  # every class name (kb triples may name e.g. Plastic as `plastic`)
 
     def canonical(self, word: str) -> str | None:
         """The canonical spelling of ``word``, or ``None`` if it is not in the vocabulary."""

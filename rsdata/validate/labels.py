@@ -149,10 +149,16 @@ def _other_labels(segments: Sequence[Segment], vocab: Vocabulary) -> list[Findin
         elif s.type == "kb":
             for alt in s.alternatives or (s.text,):
                 parts = alt.split()
+                if len(parts) == 3 and vocab.properties and parts[1] not in vocab.properties:
+                    close = difflib.get_close_matches(parts[1], sorted(vocab.properties), n=1, cutoff=0.6)
+                    out.append(_finding(s, ERROR, "unknown-word", f"kb triple `{alt}`: `{parts[1]}` is not a property "
+                                        "of the ontology", f"did you mean `{close[0]}`?" if close else
+                                        "a triple is `entity relation entity`, the relation an object property"))
                 for word in (parts[0], parts[-1]) if len(parts) == 3 else ():
-                    if word not in vocab and word not in vocab.concepts.values():
+                    camel = "".join(p[:1].upper() + p[1:] for p in word.split("_"))
+                    if word not in vocab and word not in vocab.classes and camel not in vocab.classes:
                         out.append(_finding(s, ERROR, "unknown-word", f"kb triple `{alt}` names `{word}`, not in the vocabulary",
-                                            "a triple is `entity relation entity` with command words"))
+                                            "a triple is `entity relation entity`: command words or ontology classes"))
     return out
 
 

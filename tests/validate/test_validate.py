@@ -153,3 +153,12 @@ def test_reasoning_with_hermit_when_java_is_present(tmp_path: Path) -> None:
     path = semantics_file(tmp_path, "0, 10\nwam move empty\n")
     report = validate([path], checks=(*CHECKS, "reasoning"))
     assert not [f for f in report.findings if f.check == "reasoning"]
+
+
+def test_kb_triples_are_checked_against_the_ontology(tmp_path: Path) -> None:
+    folder = tmp_path / WAM_VIDEO / "semantics"
+    folder.mkdir(parents=True)
+    kb = folder / "kb.txt"
+    kb.write_text("0, 10\nplastic_bottle hasMaterial plastic, plastic_bottle hasMateril plastic\n")
+    findings = [(f.check, f.line, f.hint) for f in validate([kb]).findings]
+    assert findings == [("unknown-word", 2, "did you mean `hasMaterial`?")]
