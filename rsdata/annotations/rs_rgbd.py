@@ -25,6 +25,7 @@ import re
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from rsdata.annotations.grammar import load_grammar
 from rsdata.annotations.records import (
@@ -109,6 +110,11 @@ def parse_rs_rgbd_text(
     def note(check: str, message: str, line: int, hint: str = "", severity: str = ERROR) -> None:
         findings.append(Finding(severity, check, message, source, line, episode or None, hint=hint))  # type: ignore[arg-type]
 
+    compat: list[Finding] = []  # reported only for files that are otherwise well formed
+
+    def note_compat(check: str, message: str, line: int, hint: str = "", severity: str = WARNING) -> None:
+        compat.append(Finding(severity, check, message, source, line, episode or None, hint=hint))  # type: ignore[arg-type]
+
     if not any(line.strip() for line in lines) and binary is None:
         note(
             "empty-file", "the label file has no records", 1, "delete it or add `start, end` records", WARNING
@@ -121,6 +127,7 @@ def parse_rs_rgbd_text(
         head, rng = i + 1, _range(lines[i])
         text = lines[i + 1] if i + 1 < n else None
         has_text = text is not None and text.strip() != "" and not _looks_like_range(text)
+        _original_reader(note_compat, lines[i], text if has_text else None, head, stride_ok=i % 3 == 0)
         if isinstance(rng, str):
             note("bad-range", rng, head, "write `start, end` with 0 <= start <= end")
         elif text is None:
@@ -183,7 +190,29 @@ def parse_rs_rgbd_text(
         elif i < n:
             i += 1
     findings.extend(find_overlaps(segments, source, episode))
+    if not any(f.severity == ERROR for f in findings):
+        findings.extend(compat)
     return ParseResult(tuple(segments), tuple(findings))
+
+
+_STRICT_RANGE = re.compile(r"^\d+, \d+$")
+
+
+def _original_reader(note: Any, range_line: str, text: str | None, head: int, stride_ok: bool) -> None:
+    """Warnings for what rsdata reads but the dataset's original reader does not.
+
+    That reader (``load_semantic_annotations``) takes lines in fixed threes from the
+    top and splits on ``', '`` exactly.
+    """
+    hint = "the dataset's original reader would misread this; rsdata reads it as intended"
+    if not stride_ok:
+        note("original-reader", f"the record at line {head} is off the 3-line grid (an extra or missing blank line "
+             "above it)", head, hint, WARNING)
+    if _RANGE.match(range_line) and not _STRICT_RANGE.match(range_line):
+        note("original-reader", f"range `{range_line.strip()}` is not written `start, end` (one comma and one space)",
+             head, hint, WARNING)
+    if text is not None and re.search(r",(?! )|,  |\s,", text):
+        note("original-reader", "alternatives are not separated by `, ` (one comma and one space)", head + 1, hint, WARNING)
 
 
 def find_overlaps(segments: Iterable[Segment], source: str, episode: str) -> list[Finding]:

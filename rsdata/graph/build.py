@@ -87,6 +87,7 @@ class OntologyIndex:
     vocab: Vocabulary
     classes: dict[str, ThingClass]
     inverse: dict[str, list[_Fact]]  # target class name -> restriction facts pointing at it
+    source: str = ""  # the ontology file (or IRI), for located errors
 
     def facts(self, name: str) -> list[_Fact]:
         """Everything the ontology asserts about ``name`` and one hop of inverse restrictions."""
@@ -95,7 +96,7 @@ class OntologyIndex:
         return out + [f for f in self.inverse.get(name, []) if f not in out]
 
 
-def _build_index(onto: Ontology) -> OntologyIndex:
+def _build_index(onto: Ontology, source: str = "") -> OntologyIndex:
     ontos = list(onto.indirectly_imported_ontologies())
     classes: dict[str, ThingClass] = {}
     for cls in sorted((c for o in ontos for c in o.classes()), key=lambda c: c.iri):
@@ -106,12 +107,12 @@ def _build_index(onto: Ontology) -> OntologyIndex:
             if isinstance(expr, Restriction):
                 for f in _fillers(expr.value):
                     inverse.setdefault(f, []).append((cls.name, _prop(expr), f, _quantifier(expr)))
-    return OntologyIndex(onto, vocabulary(onto), classes, inverse)
+    return OntologyIndex(onto, vocabulary(onto), classes, inverse, source or onto.base_iri)
 
 
 @functools.lru_cache(maxsize=8)
 def _index_file(path: str, mtime_ns: int) -> OntologyIndex:
-    return _build_index(load_ontology(path))
+    return _build_index(load_ontology(path), path)
 
 
 def index(ontology: str | Path | Ontology | OntologyIndex) -> OntologyIndex:
@@ -124,7 +125,7 @@ def index(ontology: str | Path | Ontology | OntologyIndex) -> OntologyIndex:
     return _index_file(str(path), path.stat().st_mtime_ns if path.is_file() else 0)
 
 
-def parse_or_raise(text: str, vocab: Vocabulary) -> Command:
+def parse_or_raise(text: str, vocab: Vocabulary, source: str | None = None) -> Command:
     """The parsed command, or a :class:`GraphError` naming the first problem's word and position."""
     parsed = parse_command(text, vocab)
     if isinstance(parsed, Command):
@@ -133,8 +134,8 @@ def parse_or_raise(text: str, vocab: Vocabulary) -> Command:
     where = (f"word {first.token + 1} `{words[first.token]}`, column {first.column}"
              if first.token is not None and first.token < len(words) else "end of the label")
     hint = f" (hint: {first.hint})" if first.hint else ""
-    error = GraphError(f"command `{text}`: {where}: [{first.check}] {first.message}{hint}",
-                       vocab.source or None, where)
+    error = GraphError(f"command `{text}`: [{first.check}] {first.message}{hint}",
+                       source or vocab.source or None, where)
     error.problems = parsed  # type: ignore[attr-defined]
     raise error
 
@@ -150,7 +151,7 @@ def command_graph(text: str, ontology_path: str | Path | Ontology | OntologyInde
     """The graph of one command label over one frame interval (see the module docstring)."""
     idx = index(ontology_path)
     vocab = idx.vocab
-    command = parse_or_raise(text, vocab)
+    command = parse_or_raise(text, vocab, idx.source)
     graph = Graph()
     if command.action == "none":
         return graph

@@ -39,6 +39,7 @@ FAMILY_OF = {
     "unlabelled": "coverage",
     "commonsense": "commonsense",
     "vocabulary": "vocabulary",
+    "original-reader": "format",
 }
 
 

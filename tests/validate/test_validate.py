@@ -162,3 +162,11 @@ def test_kb_triples_are_checked_against_the_ontology(tmp_path: Path) -> None:
     kb.write_text("0, 10\nplastic_bottle hasMaterial plastic, plastic_bottle hasMateril plastic\n")
     findings = [(f.check, f.line, f.hint) for f in validate([kb]).findings]
     assert findings == [("unknown-word", 2, "did you mean `hasMaterial`?")]
+
+
+def test_spellings_the_original_reader_misreads_are_warned_about(tmp_path: Path) -> None:
+    path = semantics_file(tmp_path, "0,10\nwam move empty\n\n\n11, 20\nwam grasp plastic_bottle,wam hold plastic_bottle\n")
+    report = validate([path])
+    assert [(f.check, f.line, f.severity) for f in report.findings] == [
+        ("original-reader", 1, "warning"), ("original-reader", 5, "warning"), ("original-reader", 6, "warning")]
+    assert report.exit_code() == 0 and report.exit_code("warn") == 1

@@ -1,0 +1,110 @@
+"""Write a :class:`~rsdata.graph.model.Graph` as JSON (lossless, read back by :func:`from_json`) or as
+Graphviz DOT drawn like the original robot_semantics ``KG.gv`` (boxes, ``"hasMaterial, some"`` labels).
+
+JSON schema (``format`` ``rsdata-graph``, ``version`` 1)::
+
+    {"format": "rsdata-graph", "version": 1,
+     "nodes": [{"id": "PlasticBottle", "label": "PlasticBottle", "kind": "object"}, ...],
+     "edges": [{"source": "PlasticBottle", "relation": "hasMaterial", "target": "Plastic",
+                "provenance": "queried",          # predicted | annotated | queried | reasoned
+                "quantifier": "some",             # null for command edges and subclass_of/has_subclass
+                "intervals": [[0, 120], [300, 340]]}, ...],   # inclusive frame ranges, sorted, disjoint
+     "findings": [{"severity": "error", "check": "hold-after-release", "message": "...", "file": null,
+                   "line": null, "episode": null, "frame": 300, "hint": "..."}, ...]}
+
+DOT: one ``"id" [label=...]`` line per node, one edge line per edge with ``label`` (relation, then
+``, quantifier``), ``color`` by provenance (:data:`COLOURS`) and ``tooltip`` ``"<provenance> a-b, c-d"``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from rsdata.annotations.records import Finding
+from rsdata.graph.model import Edge, Graph, GraphError, Node
+
+__all__ = ["COLOURS", "FORMAT", "edge_label", "from_json", "read_dot_edges", "to_dict", "to_dot", "to_json", "write"]
+
+FORMAT, VERSION = "rsdata-graph", 1
+COLOURS = {"predicted": "blue", "annotated": "darkgreen", "queried": "gray40", "reasoned": "darkorange"}
+_ID = r'("(?:[^"\\]|\\.)*"|\w+)'
+_DOT_EDGE = re.compile(rf"^\s*{_ID}\s*->\s*{_ID}\s*\[(.*)\]\s*;?\s*$", re.MULTILINE)
+_DOT_LABEL = re.compile(r'\blabel\s*=\s*("(?:[^"\\]|\\.)*"|[^,\]\s]+)')
+
+
+def to_dict(graph: Graph) -> dict[str, Any]:
+    """The JSON-ready dictionary of a graph (schema in the module docstring)."""
+    edges = [{**asdict(e), "intervals": [list(i) for i in e.intervals]} for e in graph.edges.values()]
+    return {"format": FORMAT, "version": VERSION, "nodes": [asdict(n) for n in graph.nodes.values()],
+            "edges": edges, "findings": [asdict(f) for f in graph.findings]}
+
+
+def to_json(graph: Graph, indent: int | None = 2) -> str:
+    """The graph as JSON text."""
+    return json.dumps(to_dict(graph), indent=indent, ensure_ascii=False)
+
+
+def from_json(text: str | dict[str, Any], source: str | Path | None = None) -> Graph:
+    """Read back :func:`to_json` output; a malformed document raises :class:`GraphError`."""
+    try:
+        data = json.loads(text) if isinstance(text, str) else text
+        if data.get("format") != FORMAT or data.get("version") != VERSION:
+            raise GraphError(f"not an {FORMAT} v{VERSION} document", source)
+        graph = Graph()
+        for n in data["nodes"]:
+            graph.add_node(Node(**n))
+        for i, e in enumerate(data["edges"]):
+            try:
+                graph.add_edge(Edge(**{**e, "intervals": tuple((int(a), int(b)) for a, b in e["intervals"])}))
+            except (TypeError, ValueError, KeyError) as exc:
+                raise GraphError(f"bad edge: {exc}", source, f"edges[{i}]") from None
+        graph.findings.extend(Finding(**f) for f in data.get("findings", []))
+        return graph
+    except json.JSONDecodeError as exc:
+        raise GraphError(f"not JSON: {exc.msg}", source, f"line {exc.lineno}") from None
+    except (TypeError, KeyError, AttributeError) as exc:
+        raise GraphError(f"malformed {FORMAT} document: {exc!r}", source) from None
+
+
+def _quote(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _unquote(text: str) -> str:
+    return re.sub(r"\\(.)", r"\1", text[1:-1]) if text.startswith('"') else text
+
+
+def edge_label(edge: Edge) -> str:
+    """The original's edge label: ``hasMaterial, some``, ``subclass_of``, ``hold``."""
+    return f"{edge.relation}, {edge.quantifier}" if edge.quantifier else edge.relation
+
+
+def to_dot(graph: Graph, name: str = "KG") -> str:
+    """The graph as Graphviz DOT text."""
+    lines = [f"digraph {_quote(name)} {{", "\tnode [shape=box]"]
+    lines += [f"\t{_quote(n.id)} [label={_quote(n.label)}]" for n in graph.nodes.values()]
+    for e in graph.edges.values():
+        spans = ", ".join(f"{a}-{b}" for a, b in e.intervals)
+        lines.append(f"\t{_quote(e.source)} -> {_quote(e.target)} [label={_quote(edge_label(e))}, "
+                     f"color={COLOURS[e.provenance]}, tooltip={_quote(f'{e.provenance} {spans}'.strip())}]")
+    return "\n".join([*lines, "}"]) + "\n"
+
+
+def read_dot_edges(text: str) -> list[tuple[str, str, str]]:
+    """``(source, label, target)`` of every edge line of a DOT text (ours, or the original ``KG.gv``)."""
+    out = []
+    for m in _DOT_EDGE.finditer(text):
+        label = _DOT_LABEL.search(m.group(3))
+        out.append((_unquote(m.group(1)), _unquote(label.group(1)) if label else "", _unquote(m.group(2))))
+    return out
+
+
+def write(graph: Graph, path: str | Path) -> Path:
+    """Write ``graph`` to ``path``: DOT for ``.gv``/``.dot``, else JSON."""
+    path = Path(path)
+    path.write_text(to_dot(graph) if path.suffix in (".gv", ".dot") else to_json(graph) + "\n", encoding="utf-8")
+    return path
