@@ -54,3 +54,7 @@ class EvaluationError(RsdataError):
 
 class WeightsError(RsdataError):
     """A backbone weights file does not load or does not fit the backbone."""
+
+
+class GraphError(RsdataError):
+    """A knowledge graph cannot be built (the command does not parse against the ontology) or read back."""

@@ -11,7 +11,7 @@ import pytest
 
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
-COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "features", "train", "predict", "attention",
+COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "features", "train", "predict", "attention", "graph",
             "evaluate", "demo"]
 
 
@@ -95,3 +95,12 @@ def test_an_out_path_that_is_a_file_is_a_clear_error(tmp_path: Path) -> None:
     done = rsdata("ingest", str(bag), "--out", str(tmp_path / "afile"))
     assert done.returncode == 1
     assert "Traceback" not in done.stderr and "not a folder" in done.stderr
+
+
+def test_graph_of_a_command_and_a_located_error_for_an_unknown_word() -> None:
+    done = rsdata("graph", "wam hold plastic_bottle with water")
+    assert done.returncode == 0, done.stderr
+    edges = json.loads(done.stdout)["edges"]
+    assert any(e["relation"] == "hold" and e["provenance"] == "predicted" for e in edges)
+    bad = rsdata("graph", "wam hold plastik_bottle")
+    assert bad.returncode == 1 and "word 3 `plastik_bottle`" in bad.stderr and "Traceback" not in bad.stderr

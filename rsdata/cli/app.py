@@ -55,6 +55,7 @@ def _register() -> None:
         demo,
         evaluate,
         features,
+        graph,
         info,
         ingest,
         splits,
@@ -63,7 +64,7 @@ def _register() -> None:
         vocab,
     )
 
-    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, attention, evaluate, demo):
+    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, attention, evaluate, graph, demo):
         command.register(app)
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from rsdata.annotations.records import Finding
-from rsdata.errors import RsdataError
+from rsdata.errors import GraphError
 
 Provenance = Literal["predicted", "annotated", "queried", "reasoned"]
 PROVENANCES: tuple[Provenance, ...] = ("predicted", "annotated", "queried", "reasoned")
@@ -23,9 +23,6 @@ EdgeKey = tuple[str, str, str, str, "str | None"]
 COMMAND_KINDS = ("manipulator", "object", "fluid", "null")
 GENERIC_KINDS = ("class", "individual")
 
-
-class GraphError(RsdataError):
-    """A graph cannot be built (the command does not parse against the ontology) or read back."""
 
 
 @dataclass(frozen=True)

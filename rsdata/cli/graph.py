@@ -1,0 +1,56 @@
+"""``rsdata graph COMMAND|DATASET``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "graph",
+        help=(
+            "The knowledge graph of a command (`wam hold plastic_bottle with water`), or the progressive graph of a "
+            "dataset episode's labels: command edges, the ontology's facts about each entity, provenance and frame "
+            "intervals; hold-after-release contradictions are reported.\n\n"
+            'Example: rsdata graph "wam hold plastic_bottle with water" --ontology object_onto.owl --format dot\n\n'
+            "Example: rsdata graph my_dataset --episode take_01 --out take_01.json"
+        ),
+    )(graph_command)
+
+
+def graph_command(
+    target: str = typer.Argument(..., help="A command in quotes, or a dataset folder (with --episode)."),
+    ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
+    episode: str = typer.Option(None, "--episode", help="With a dataset: the episode whose labels to graph."),
+    fmt: str = typer.Option("json", "--format", help="json or dot (Graphviz)."),
+    out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot) instead of printing."),
+) -> None:
+    from rsdata.cli.app import fail
+    from rsdata.graph.build import command_graph
+    from rsdata.graph.export import to_dot, to_json, write
+    from rsdata.validate.run import default_ontology
+
+    if fmt not in ("json", "dot"):
+        fail(f"--format must be json or dot, not {fmt!r}", 2)
+    onto = ontology or default_ontology()
+    if Path(target).is_dir():
+        from rsdata.annotations.attach import segments_of
+        from rsdata.dataset import Dataset
+        from rsdata.graph.timeline import episode_graph
+
+        if episode is None:
+            fail("a dataset needs --episode (see `rsdata info`)", 2)
+        segments = [s for s in segments_of(Dataset(target).episode(episode)) if s.type == "command"]
+        graph = episode_graph(segments, onto, provenance="annotated", episode=episode)
+    else:
+        graph = command_graph(target, onto)
+    if out is not None:
+        typer.echo(f"wrote {len(graph.edges)} edges to {write(graph, out)}")
+    else:
+        typer.echo(to_dot(graph) if fmt == "dot" else to_json(graph))
+    for finding in graph.findings:
+        typer.echo(f"{finding.severity} {finding.check} (episode {finding.episode}, frame {finding.frame}): "
+                   f"{finding.message}", err=True)
