@@ -8,8 +8,8 @@ Sample files already present are reused, so a second run skips every source.
 
 It then labels the bag's take from an RS-RGBD ``semantics/command.txt`` that
 holds one typo, validates the dataset against the project's ontology, applies
-the fix the finding suggests, and validates again. Later stages (splits,
-training) extend the demo.
+the fix the finding suggests, and validates again; lists clips, trains a tiny
+model from pixels and scores it; and ends with the take's knowledge graph.
 """
 
 from __future__ import annotations

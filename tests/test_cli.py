@@ -74,6 +74,8 @@ def test_demo_runs_on_its_built_in_sample(tmp_path: Path) -> None:
     assert "command.txt:5: `plastic_botle` is not in the vocabulary" in done.stdout
     assert "fixed: wam grasp plastic_bottle" in done.stdout and "after the fix: no errors" in done.stdout
     assert "clips predicted" in done.stdout  # a tiny model trained on the sample and predicted its clips
+    assert "knowledge graph of wam_pour_water_plasticbottle1_centricmug1" in done.stdout
+    assert "WAMArm —grasp→ PlasticBottle" in done.stdout
     again = rsdata("demo", "--out", str(tmp_path / "demo"))
     assert again.returncode == 0 and again.stdout.count("skipped") == 4
 

@@ -69,5 +69,29 @@ def demo_command(
             console.print(f"  evaluate (COCO caption metrics): {shown}", highlight=False)
         else:
             console.print(f"  [yellow]{run.note}[/]", highlight=False)
+    from collections import Counter
+
+    from rsdata.annotations.attach import segments_of
+    from rsdata.dataset import Dataset
+    from rsdata.demo import BAG
+    from rsdata.graph.export import write
+    from rsdata.graph.mcap import write_graph_mcap
+    from rsdata.graph.timeline import episode_graph
+    from rsdata.validate.run import default_ontology
+
+    take = Path(BAG).stem
+    segments = [x for x in segments_of(Dataset(out / "dataset").episode(take)) if x.type == "command"]
+    graph = episode_graph(segments, default_ontology(), provenance="annotated", episode=take)
+    kinds = Counter(e.provenance for e in graph.edges.values())
+    write(graph, out / f"{take}_graph.json")
+    write(graph, out / f"{take}_graph.gv")
+    states = write_graph_mcap(out / "dataset", take, default_ontology(), out / f"{take}_graph.mcap")
+    console.print(f"\n[bold]knowledge graph[/] of {take}: {len(graph.nodes)} nodes, "
+                  + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items())) + " edges", highlight=False)
+    for e in [e for e in graph.edges.values() if e.provenance == "annotated"][:4]:
+        console.print(f"  {e.source} —{e.relation}→ {e.target}  frames {', '.join(f'{a}-{b}' for a, b in e.intervals)}",
+                      highlight=False)
+    console.print(f"  written to {out / (take + '_graph.json')} and .gv; {states} graph states on /graph in "
+                  f"{out / (take + '_graph.mcap')}", highlight=False)
     if report.failed or story.after:
         raise typer.Exit(1)

@@ -26,7 +26,8 @@ def graph_command(
     ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
     episode: str = typer.Option(None, "--episode", help="With a dataset: the episode whose labels to graph."),
     fmt: str = typer.Option("json", "--format", help="json or dot (Graphviz)."),
-    out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot) instead of printing."),
+    out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot, .graphml) instead of printing."),
+    mcap: Path = typer.Option(None, "--mcap", help="With a dataset: also write a copy of the episode MCAP with /graph."),
 ) -> None:
     from rsdata.cli.app import fail
     from rsdata.graph.build import command_graph
@@ -45,6 +46,10 @@ def graph_command(
             fail("a dataset needs --episode (see `rsdata info`)", 2)
         segments = [s for s in segments_of(Dataset(target).episode(episode)) if s.type == "command"]
         graph = episode_graph(segments, onto, provenance="annotated", episode=episode)
+        if mcap is not None:
+            from rsdata.graph.mcap import write_graph_mcap
+
+            typer.echo(f"wrote {write_graph_mcap(Path(target), episode, onto, mcap)} graph states to {mcap}", err=True)
     else:
         graph = command_graph(target, onto)
     if out is not None:

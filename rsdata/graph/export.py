@@ -27,7 +27,8 @@ from typing import Any
 from rsdata.annotations.records import Finding
 from rsdata.graph.model import Edge, Graph, GraphError, Node
 
-__all__ = ["COLOURS", "FORMAT", "edge_label", "from_json", "read_dot_edges", "to_dict", "to_dot", "to_json", "write"]
+__all__ = ["COLOURS", "FORMAT", "edge_label", "from_json", "read_dot_edges", "to_dict", "to_dot", "to_json",
+           "to_networkx", "write"]
 
 FORMAT, VERSION = "rsdata-graph", 1
 COLOURS = {"predicted": "blue", "annotated": "darkgreen", "queried": "gray40", "reasoned": "darkorange"}
@@ -103,8 +104,27 @@ def read_dot_edges(text: str) -> list[tuple[str, str, str]]:
     return out
 
 
+def to_networkx(graph: Graph) -> Any:
+    """A ``networkx.MultiDiGraph``: node kind/label and edge relation/provenance/quantifier/intervals as attributes."""
+    import networkx as nx
+
+    g = nx.MultiDiGraph()
+    for node in graph.nodes.values():
+        g.add_node(node.id, label=node.label, kind=node.kind)
+    for e in graph.edges.values():
+        g.add_edge(e.source, e.target, key=f"{e.relation}/{e.provenance}/{e.quantifier or ''}", relation=e.relation,
+                   provenance=e.provenance, quantifier=e.quantifier or "",
+                   intervals=";".join(f"{a}-{b}" for a, b in e.intervals))
+    return g
+
+
 def write(graph: Graph, path: str | Path) -> Path:
-    """Write ``graph`` to ``path``: DOT for ``.gv``/``.dot``, else JSON."""
+    """Write ``graph`` to ``path``: DOT for ``.gv``/``.dot``, GraphML for ``.graphml``, else JSON."""
     path = Path(path)
+    if path.suffix == ".graphml":
+        import networkx as nx
+
+        nx.write_graphml(to_networkx(graph), path)
+        return path
     path.write_text(to_dot(graph) if path.suffix in (".gv", ".dot") else to_json(graph) + "\n", encoding="utf-8")
     return path
