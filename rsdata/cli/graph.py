@@ -22,7 +22,9 @@ def register(app: typer.Typer) -> None:
 
 
 def graph_command(
-    target: str = typer.Argument(..., help="A command in quotes, or a dataset folder (with --episode)."),
+    target: str = typer.Argument(
+        ..., help="A command in quotes, a dataset folder, or a predictions file of `rsdata predict` (with --episode)."
+    ),
     ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
     episode: str = typer.Option(None, "--episode", help="With a dataset: the episode whose labels to graph."),
     fmt: str = typer.Option("json", "--format", help="json or dot (Graphviz)."),
@@ -37,7 +39,13 @@ def graph_command(
     if fmt not in ("json", "dot"):
         fail(f"--format must be json or dot, not {fmt!r}", 2)
     onto = ontology or default_ontology()
-    if Path(target).is_dir():
+    if target.endswith((".jsonl", ".csv", ".txt")) and Path(target).is_file():
+        from rsdata.graph.timeline import predictions_graph
+
+        if episode is None:
+            fail("a predictions file needs --episode (its clip ids start with the episode id)", 2)
+        graph = predictions_graph(Path(target), episode, onto)
+    elif Path(target).is_dir():
         from rsdata.annotations.attach import segments_of
         from rsdata.dataset import Dataset
         from rsdata.graph.timeline import episode_graph

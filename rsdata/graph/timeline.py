@@ -78,3 +78,29 @@ def episode_graph(segments: Sequence[SegmentInput], ontology: str | Path | Ontol
                              exc.where) from None
     graph.findings.extend(contradictions(segments, idx, episode))
     return graph
+
+
+def predictions_graph(path: Path, episode: str, ontology: str | Path | Ontology | OntologyIndex) -> Graph:
+    """The graph of a model's predicted commands for one episode (``rsdata predict`` output).
+
+    Clip ids are ``<episode>:<first>-<last>`` (frame indices, which become the edge intervals); a prediction that does not parse (a
+    model can say anything) is left out and reported as a finding, not an error.
+    """
+    from rsdata.annotations.records import WARNING, Finding
+    from rsdata.evaluate.predictions import read_predictions
+
+    preds = read_predictions(path)
+    idx = index(ontology)
+    graph, skipped = Graph(), []
+    for clip_id, text in preds.predictions.items():
+        name, _sep, span = clip_id.rpartition(":")
+        if name != episode or "-" not in span:
+            continue
+        start, end = (int(x) for x in span.split("-", 1))
+        try:
+            graph.merge(command_graph(text, idx, "predicted", (start, end)))
+        except GraphError as exc:
+            skipped.append(Finding(WARNING, "unparsed-prediction", f"`{text}` for {clip_id}: {exc.message}",
+                                   str(path), None, episode, start))
+    graph.findings.extend(skipped)
+    return graph

@@ -38,3 +38,20 @@ def test_the_episode_graph_grows_on_a_graph_channel_beside_the_video(tmp_path: P
     sizes = [len(s["edges"]) for _t, s in states]
     assert sizes == sorted(sizes) and sizes[0] < sizes[-1]  # the graph only grows
     assert [t for t, _s in states] == sorted(t for t, _s in states)
+
+
+def test_a_predictions_file_gives_predicted_edges_and_skips_what_does_not_parse(tmp_path: Path) -> None:
+    from rsdata.graph.timeline import predictions_graph
+
+    rows = [
+        {"id": "take:0-29", "reference": "wam grasp plastic_bottle", "prediction": "wam grasp plastic_bottle"},
+        {"id": "take:15-44", "reference": "wam hold plastic_bottle", "prediction": "wam hold plastic_bottle"},
+        {"id": "take:30-59", "reference": "wam hold plastic_bottle", "prediction": "wam wam hold"},
+        {"id": "other:0-29", "reference": "none", "prediction": "human grasp glass_cup"},
+    ]
+    path = tmp_path / "preds.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    graph = predictions_graph(path, "take", default_ontology())
+    predicted = {(e.relation, e.intervals) for e in graph.edges.values() if e.provenance == "predicted"}
+    assert predicted == {("grasp", ((0, 29),)), ("hold", ((15, 44),))}
+    assert [f.check for f in graph.findings] == ["unparsed-prediction"]
