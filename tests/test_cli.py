@@ -11,7 +11,7 @@ import pytest
 
 from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
-COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "features", "train", "predict", "attention", "graph",
+COMMANDS = ["ingest", "info", "attach", "annotate", "validate", "vocab", "splits", "clips", "features", "train", "predict", "attention", "stream", "graph",
             "evaluate", "demo"]
 
 

@@ -59,12 +59,14 @@ def _register() -> None:
         info,
         ingest,
         splits,
+        stream,
         train,
         validate,
         vocab,
     )
 
-    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, attention, evaluate, graph, demo):
+    for command in (ingest, info, attach, annotate, validate, vocab, splits, clips, features, train, attention, stream,
+                    evaluate, graph, demo):
         command.register(app)
 
 

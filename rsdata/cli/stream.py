@@ -1,0 +1,58 @@
+"""``rsdata stream``: online inference (Algorithm 2) over a camera, video, episode or RealSense bag."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+    app.command(
+        "stream",
+        help=(
+            "Run a trained checkpoint online: frames go through probabilistic skipping (Algorithm 1), every L kept "
+            "frames the last clip is captioned into a command, parsed and merged into a knowledge graph. SOURCE is a "
+            "camera index (0), a video file, DATASET::EPISODE (or a dataset with --episode) or a RealSense .bag.\n\n"
+            "Example: rsdata stream take_01.mp4 --checkpoint runs/a/last.pt --out take_01_run.mcap "
+            "--video take_01_overlay.mp4 --every 15 --skip 2"
+        ),
+    )(stream_command)
+
+
+def stream_command(
+    source: str = typer.Argument(..., help="Camera index, video file, DATASET::EPISODE, dataset folder or .bag."),
+    checkpoint: Path = typer.Option(..., "--checkpoint", help="A checkpoint of rsdata train (pixels input)."),
+    out: Path = typer.Option(None, "--out", help="Write /color/image, /attention/image, /commands, /graph here."),
+    video: Path = typer.Option(None, "--video", help="Also write an overlay MP4 with the commands on it."),
+    every: int = typer.Option(None, "--every", help="A clip every L kept frames (default: the checkpoint's stride)."),
+    skip: int = typer.Option(0, "--skip", help="Skip size K of Algorithm 1 (0 keeps every frame)."),
+    episode: str = typer.Option(None, "--episode", help="Episode id when SOURCE is a dataset folder."),
+    realtime: bool = typer.Option(False, "--realtime", help="Pace a .bag at its recorded rate."),
+    ontology: Path = typer.Option(None, "--ontology", help="Ontology (default: the bundled one)."),
+    device: str = typer.Option("auto", "--device", help="cpu, cuda or auto."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the skipping draws."),
+) -> None:
+    from rich.live import Live
+    from rich.text import Text
+
+    from rsdata.stream.run import stream
+    from rsdata.stream.sources import open_source
+
+    try:
+        frames = open_source(source, episode, realtime)
+    except (OSError, ValueError) as exc:
+        raise typer.BadParameter(str(exc), param_hint="SOURCE") from None
+    with Live(Text("starting…"), refresh_per_second=8, transient=True) as live:
+
+        def show(state: dict[str, Any]) -> None:
+            live.update(Text(f"{state['frames']} frames ({state['kept']} kept, {state['dropped']} dropped) "
+                             f"{state['fps']:.1f} fps | {state['commands']} commands | last: {state['last'] or '-'}"))
+
+        report = stream(frames, checkpoint, every, skip, ontology, out, video, show, device, seed)
+    typer.echo(report.summary())
+    for path in (out, video):
+        if path is not None:
+            typer.echo(f"wrote {path}")

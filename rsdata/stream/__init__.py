@@ -1,0 +1,1 @@
+"""Online inference (the thesis's Algorithm 2): frames in, commands and a growing knowledge graph out."""
