@@ -50,6 +50,7 @@ GRASPABLE_BY_WAM = "BlenderCup|CentricMug|GlassCup|GlassMug|HardBottle|MilkCan|P
 GRASPABLE_BY_KINOVA = "CentricMug|GlassCup|GlassMug|HardBottle|MilkCan|PaperCup|PlasticBottle|PlasticCup"
 
 # name -> (comment, axioms); an axiom is a parent class, "=X" (equivalent; X may be A|B),
+# "==A & p some X" (a defined class: equivalent to A and p some X, so a reasoner classifies scenes),
 # "p some X", "p only A|B" or "p value true". Published classes only gain axioms.
 CLASSES: dict[str, tuple[str, tuple[str, ...]]] = {
     "DomainContext": ("Alias of the published top class Context (the thesis calls it DomainContext).", ("=Context",)),
@@ -75,18 +76,18 @@ CLASSES: dict[str, tuple[str, tuple[str, ...]]] = {
     "CerealFlake": ("Cereal flakes, poured from a cereal box (word cereal_flake).", ("Cereal",)),
     "OilBottle": ("A plastic bottle holding oil (the published individuals OilBottle1/2).",
                   ("PlasticBottle", "hasFoodInsideGeneric some Oil")),
-    "GraspContext": ("A scene in which something is grasped.", ("Context", "hasAction some Grasp")),
-    "HoldContext": ("A scene in which a container is held.", ("Context", "hasAction some Hold")),
-    "ReleaseContext": ("A scene in which a container is released.", ("Context", "hasAction some Release")),
-    "MoveContext": ("A scene in which the manipulator moves.", ("Context", "hasAction some Move")),
-    "PointContext": ("A scene of pointing and intending.", ("Context", "hasAction some Point")),
+    "GraspContext": ("A scene in which something is grasped.", ("Context", "hasAction some Grasp", "==Context & hasAction some Grasp")),
+    "HoldContext": ("A scene in which a container is held.", ("Context", "hasAction some Hold", "==Context & hasAction some Hold")),
+    "ReleaseContext": ("A scene in which a container is released.", ("Context", "hasAction some Release", "==Context & hasAction some Release")),
+    "MoveContext": ("A scene in which the manipulator moves.", ("Context", "hasAction some Move", "==Context & hasAction some Move")),
+    "PointContext": ("A scene of pointing and intending.", ("Context", "hasAction some Point", "==Context & hasAction some Point")),
     "SceneContext": ("The generic scene: a manipulator and containers present, any action.",
                      ("Context", "hasManipulatorAtScene some Operator", "hasAction only DomainAction")),
     # commonsense on published classes
     "Container": ("", ("isGraspableBy some HumanHand",)),
     "WAMArm": ("", ("canGrasp only " + GRASPABLE_BY_WAM,)),
     "KinovaArm": ("", ("canGrasp only " + GRASPABLE_BY_KINOVA,)),
-    "PourContext": ("", ("hasAction some Pour",)),
+    "PourContext": ("", ("hasAction some Pour", "==Context & hasAction some Pour")),
     "Mug": ("", ("hasHandles value true",)),
     "WaterKettle": ("", ("hasHandles value true",)),
     "Pan": ("", ("hasHandles value true",)),
@@ -185,6 +186,14 @@ def filler(names: str, indent: str) -> str:
 def axiom(text: str) -> str:
     """One rdfs:subClassOf / owl:equivalentClass element from the mini-syntax."""
     pad = " " * 8
+    if text.startswith("=="):  # a defined class: "==A & p some X" (equivalent to the intersection)
+        named, restriction = (t.strip() for t in text[2:].split("&", 1))
+        prop, _some, value = restriction.split(" ", 2)
+        i = pad + " " * 12
+        return (f"{pad}<owl:equivalentClass>\n{pad}    <owl:Class>\n{pad}        <owl:intersectionOf rdf:parseType=\"Collection\">\n"
+                f'{i}<rdf:Description rdf:about="{iri(named)}"/>\n{i}<owl:Restriction>\n'
+                f'{i}    <owl:onProperty rdf:resource="{iri(prop)}"/>\n{i}    <owl:someValuesFrom rdf:resource="{iri(value)}"/>\n'
+                f"{i}</owl:Restriction>\n{pad}        </owl:intersectionOf>\n{pad}    </owl:Class>\n{pad}</owl:equivalentClass>\n")
     if text.startswith("="):
         body = filler(text[1:], pad + "    ")
         return f"{pad}<owl:equivalentClass{body}" + ("" if body.endswith("/>") else f"{pad}</owl:equivalentClass>") + "\n"

@@ -30,6 +30,7 @@ def graph_command(
     fmt: str = typer.Option("json", "--format", help="json or dot (Graphviz)."),
     out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot, .graphml) instead of printing."),
     mcap: Path = typer.Option(None, "--mcap", help="With a dataset: also write a copy of the episode MCAP with /graph."),
+    reason: bool = typer.Option(False, "--reason", help="Classify each scene into the ontology's contexts with HermiT (Java)."),
 ) -> None:
     from rsdata.cli.app import fail
     from rsdata.graph.build import command_graph
@@ -60,6 +61,11 @@ def graph_command(
             typer.echo(f"wrote {write_graph_mcap(Path(target), episode, onto, mcap)} graph states to {mcap}", err=True)
     else:
         graph = command_graph(target, onto)
+    if reason:
+        from rsdata.graph.reason import reason_contexts
+
+        reasoned = reason_contexts(graph, onto)
+        typer.echo(f"reasoned: {len(reasoned)} context edge(s)", err=True)
     if out is not None:
         typer.echo(f"wrote {len(graph.edges)} edges to {write(graph, out)}")
     else:

@@ -55,3 +55,21 @@ def test_a_predictions_file_gives_predicted_edges_and_skips_what_does_not_parse(
     predicted = {(e.relation, e.intervals) for e in graph.edges.values() if e.provenance == "predicted"}
     assert predicted == {("grasp", ((0, 29),)), ("hold", ((15, 44),))}
     assert [f.check for f in graph.findings] == ["unparsed-prediction"]
+
+
+def test_hermit_classifies_a_pour_scene_into_the_pour_context_and_a_grasp_scene_not() -> None:
+    import shutil
+
+    import pytest
+
+    if shutil.which("java") is None:
+        pytest.skip("Java is not installed: HermiT reasoning cannot run")
+    from rsdata.graph.reason import reason_contexts
+    from rsdata.graph.timeline import episode_graph
+
+    graph = episode_graph([(0, 9, "wam grasp plastic_bottle"),
+                           (10, 19, "wam pour cold_water from plastic_bottle to centric_mug")], default_ontology())
+    reasoned = {(e.source, e.target) for e in reason_contexts(graph, default_ontology())}
+    assert ("Scene@10-19", "PourContext") in reasoned
+    assert ("Scene@0-9", "GraspContext") in reasoned and ("Scene@0-9", "PourContext") not in reasoned
+    assert all(e.provenance == "reasoned" for e in graph.edges.values() if e.relation == "is_a")
