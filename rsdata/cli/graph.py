@@ -28,7 +28,7 @@ def graph_command(
     ontology: Path = typer.Option(None, "--ontology", help="OWL ontology (default: the project's ontology/rsdata.owl)."),
     episode: str = typer.Option(None, "--episode", help="With a dataset: the episode whose labels to graph."),
     fmt: str = typer.Option("json", "--format", help="json or dot (Graphviz)."),
-    out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot, .graphml) instead of printing."),
+    out: Path = typer.Option(None, "--out", help="Write to this file (.json, .gv/.dot, .graphml, .png/.svg) instead of printing."),
     mcap: Path = typer.Option(None, "--mcap", help="With a dataset: also write a copy of the episode MCAP with /graph."),
     reason: bool = typer.Option(False, "--reason", help="Classify each scene into the ontology's contexts with HermiT (Java)."),
 ) -> None:

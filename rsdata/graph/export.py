@@ -28,7 +28,7 @@ from rsdata.annotations.records import Finding
 from rsdata.graph.model import Edge, Graph, GraphError, Node
 
 __all__ = ["COLOURS", "FORMAT", "edge_label", "from_json", "read_dot_edges", "to_dict", "to_dot", "to_json",
-           "to_networkx", "write"]
+           "render", "to_networkx", "write"]
 
 FORMAT, VERSION = "rsdata-graph", 1
 COLOURS = {"predicted": "blue", "annotated": "darkgreen", "queried": "gray40", "reasoned": "darkorange"}
@@ -118,9 +118,43 @@ def to_networkx(graph: Graph) -> Any:
     return g
 
 
+MPL_COLOURS = {"predicted": "tab:blue", "annotated": "tab:green", "queried": "tab:gray", "reasoned": "tab:orange"}
+
+
+def render(graph: Graph, path: Path) -> Path:
+    """Draw the graph to a PNG or SVG (matplotlib), edges coloured by provenance, with a legend."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # no screen: render to a file
+    import matplotlib.pyplot as plt
+    import networkx as nx
+
+    g = to_networkx(graph)
+    fig, ax = plt.subplots(figsize=(max(6, len(g) * 0.6), max(4, len(g) * 0.45)))
+    pos = nx.spring_layout(g, seed=0, k=1.5 / max(1, len(g)) ** 0.5)
+    nx.draw_networkx_nodes(g, pos, ax=ax, node_shape="s", node_color="white", edgecolors="black", node_size=900)
+    nx.draw_networkx_labels(g, pos, ax=ax, font_size=7)
+    for provenance, colour in MPL_COLOURS.items():
+        edges = [(u, v) for u, v, d in g.edges(data=True) if d["provenance"] == provenance]
+        nx.draw_networkx_edges(g, pos, edgelist=edges, ax=ax, edge_color=colour, arrows=True, arrowsize=10,
+                               node_size=900, connectionstyle="arc3,rad=0.08")
+        ax.plot([], [], color=colour, label=provenance)
+    labels = {(u, v): d["relation"] + (f", {d['quantifier']}" if d["quantifier"] else "")
+              for u, v, d in g.edges(data=True)}
+    nx.draw_networkx_edge_labels(g, pos, edge_labels=labels, ax=ax, font_size=6)
+    ax.legend(loc="lower right", fontsize=7)
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, format=path.suffix[1:])
+    plt.close(fig)
+    return path
+
+
 def write(graph: Graph, path: str | Path) -> Path:
-    """Write ``graph`` to ``path``: DOT for ``.gv``/``.dot``, GraphML for ``.graphml``, else JSON."""
+    """Write ``graph`` to ``path``: DOT (``.gv``/``.dot``), GraphML, a PNG/SVG drawing, else JSON."""
     path = Path(path)
+    if path.suffix in (".png", ".svg"):
+        return render(graph, path)
     if path.suffix == ".graphml":
         import networkx as nx
 

@@ -73,3 +73,11 @@ def test_hermit_classifies_a_pour_scene_into_the_pour_context_and_a_grasp_scene_
     assert ("Scene@10-19", "PourContext") in reasoned
     assert ("Scene@0-9", "GraspContext") in reasoned and ("Scene@0-9", "PourContext") not in reasoned
     assert all(e.provenance == "reasoned" for e in graph.edges.values() if e.relation == "is_a")
+
+
+def test_a_drawing_in_png_and_svg(tmp_path: Path) -> None:
+    graph = command_graph("wam hold plastic_bottle with water", default_ontology())
+    png = write(graph, tmp_path / "kg.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    svg = write(graph, tmp_path / "kg.svg").read_text()
+    assert "<svg" in svg and "predicted" in svg  # the provenance legend
