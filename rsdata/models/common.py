@@ -127,8 +127,13 @@ class CommandModel(nn.Module):
     @torch.no_grad()
     def generate(self, features: Tensor, max_len: int | None = None) -> Tensor:
         """Greedy command ids ``[B, max_len]`` (first word first, ``<bos>`` not included)."""
-        state, context, _ = self.encode(features)
-        return self.decoder.generate(state, context, max_len)
+        return self.describe(features, max_len)[0]
+
+    @torch.no_grad()
+    def describe(self, features: Tensor, max_len: int | None = None) -> tuple[Tensor, Tensor | None]:
+        """Greedy ids and the attention ``[B, T, h*w]`` (or None) from one encoder pass."""
+        state, context, attention = self.encode(features)
+        return self.decoder.generate(state, context, max_len), attention
 
 
 def pooled(features: Tensor) -> Tensor:

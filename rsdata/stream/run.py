@@ -99,8 +99,8 @@ class _Model:
     def __call__(self, clip: list[_Item]) -> tuple[str, np.ndarray | None]:
         frames = torch.from_numpy(np.stack([c.small for c in clip])).permute(0, 3, 1, 2)[None].to(self.device)
         features = self.net.source({"frames": frames})
-        _state, _context, attention = self.net.model.encode(features)  # fresh state per clip: the reset
-        ids = self.net.model.generate(features)[0].tolist()
+        ids_batch, attention = self.net.model.describe(features)  # fresh encoder state per clip: the reset
+        ids = ids_batch[0].tolist()
         weights = None
         if attention is not None:
             h, w = features.shape[-2:]
