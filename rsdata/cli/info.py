@@ -38,22 +38,27 @@ def info_command(
         f"{info['gaps']} gaps ({info['dropped_frames']} dropped frames)",
         highlight=False,
     )
-    table = Table(Column("episode", overflow="fold"), "kind", "frames", "duration", "fps", "size", "codec", "gaps", "lost")
+    # Narrow terminals (CI logs are 80 columns) keep the episode readable and drop the secondary columns.
+    wide = console.width >= 110
+    columns = (["kind", "frames", "duration", "fps", "size", "codec", "gaps", "lost"] if wide
+               else ["kind", "frames", "duration", "size", "gaps/lost"])
+    table = Table(Column("episode", overflow="fold", min_width=None if wide else 14), *columns)
     for e in info["per_episode"]:
         counts = [f"{k} {v}" for k, v in e["frames"].items()]
         counts += [f"joints {e['joint_samples']}"] if e["joint_samples"] else []
         counts += [f"imu {e['imu_samples']}"] if e["imu_samples"] else []
-        table.add_row(
-            e["episode"],
-            e["source_kind"],
-            "\n".join(counts) or "-",
-            f"{e['duration_s']:.2f} s",
-            f"{e['fps']:g}" if e["fps"] else "-",
-            _mib(e["bytes"]),
-            e["color_codec"] or "-",
-            str(e["gaps"]),
-            str(e["lost_frames"]),
-        )
+        cells = {
+            "kind": e["source_kind"],
+            "frames": "\n".join(counts) or "-",
+            "duration": f"{e['duration_s']:.2f} s",
+            "fps": f"{e['fps']:g}" if e["fps"] else "-",
+            "size": _mib(e["bytes"]),
+            "codec": e["color_codec"] or "-",
+            "gaps": str(e["gaps"]),
+            "lost": str(e["lost_frames"]),
+            "gaps/lost": f"{e['gaps']}/{e['lost_frames']}",
+        }
+        table.add_row(e["episode"], *(cells[c] for c in columns))
     console.print(table)
     if info["incomplete"]:
         console.print(f"[yellow]{len(info['incomplete'])} incomplete episode folder(s) ignored[/]; re-run ingest to finish")
