@@ -5,8 +5,9 @@
 Writes a 640x480 RGB-D RealSense bag (librealsense layout, synthetic scene with
 sensor noise) and measures, in one process on this machine:
 
-- read: reading and deserialising every message of the bag with rosbags on one
-  core (the least any reader of the bag does);
+- read: reading and decompressing every chunk of the bag once, then
+  deserialising every message with rosbags, on one core (the least any reader of
+  the bag does; rosbags' own ``Reader.messages`` decompresses chunks again);
 - encode: encoding the same frames once, serially on one thread, with the same
   codec settings ingest uses: colour JPEG q90 / PNG level 1 (OpenCV, RGB->BGR
   included) or libx264 (its own threads, CPU time), and the MCAP chunk
@@ -67,18 +68,34 @@ class Timer:
 
 
 def read_bag(bag: Path) -> tuple[Timer, list[np.ndarray], list[np.ndarray]]:
-    """Read and deserialise every message with rosbags (one thread); the timer and the images."""
+    """Read the bag once and deserialise every message with rosbags, on one thread: the timer and the images.
+
+    The least any reader does: every chunk read and decompressed once (rosbags'
+    chunk table and decompressor), then every message deserialised once (rosbags'
+    typestore). ``Reader.messages`` itself decompresses a chunk again whenever
+    equal-time messages straddle a chunk boundary (five times a chunk here), so the
+    raw messages are gathered untimed and only their deserialisation is timed.
+    """
     ts = get_typestore(Stores.ROS1_NOETIC)
     colour, depth = [], []
-    with Timer() as timer, Reader(bag) as reader:
+    with Reader(bag) as reader:
         types = {}
         for c in reader.connections:
             types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
         ts.register(types)
-        for conn, _t, raw in reader.messages():
-            msg = ts.deserialize_ros1(raw, conn.msgtype)
-            if conn.msgtype == "sensor_msgs/msg/Image":
-                (depth if msg.encoding == "mono16" else colour).append(msg.data)
+        raws = [(conn.msgtype, raw) for conn, _t, raw in reader.messages()]
+        chunks = [reader.chunks[info.pos] for info in sorted(reader.chunk_infos, key=lambda i: i.pos)]
+        with bag.open("rb") as handle, Timer() as unpack:
+            for chunk in chunks:
+                handle.seek(chunk.datapos)
+                chunk.decompressor(handle.read(chunk.datasize))
+        with Timer() as deser:
+            for msgtype, raw in raws:
+                msg = ts.deserialize_ros1(raw, msgtype)
+                if msgtype == "sensor_msgs/msg/Image":
+                    (depth if msg.encoding == "mono16" else colour).append(msg.data)
+    timer = Timer()
+    timer.wall, timer.cpu = unpack.wall + deser.wall, unpack.cpu + deser.cpu
     colour = [c.reshape(480, 640, 3) for c in colour]
     depth = [d.view(np.uint16).reshape(480, 640) for d in depth]
     return timer, colour, depth
@@ -188,7 +205,7 @@ def main() -> None:
         def med(key: str, field: str) -> float:
             return statistics.median(r[key][field] for r in rounds)
 
-        print(f"rosbags read+deserialise (1 core): {med('read', 'wall'):.2f} s wall, {med('read', 'cpu'):.2f} s CPU")
+        print(f"read once (chunks decompressed once) + rosbags deserialise (1 core): {med('read', 'wall'):.2f} s wall, {med('read', 'cpu'):.2f} s CPU")
         print(f"PNG-dump layout: {png_dump / 1e6:.2f} MB/frame; raw frame {raw_frame / 1e6:.2f} MB")
         print()
         print(f"{'codec':6} {'encode s':>8} {'floor s':>8} {'ingest s':>9} {'ratio':>6} {'goal':>6} "

@@ -201,9 +201,7 @@ def _write_one(
     """Worker: convert one source into a temporary episode folder; return its details."""
     path = Path(source)
     started = time.perf_counter()
-    with hold(path) as held:  # a file is opened once: detection, every read pass and the hash share it
-        # in the worker, so hashing overlaps across sources
-        digest = held.sha256() if held is not None else source_sha256(registry.container(path))
+    with hold(path) as held:  # a file is opened once: detection, the reading and the hash share it
         recording = registry.open_recording(path, kind=kind, profile=profile, time=reading)
         recording.episode = episode
         if recording.annotations_dir is None and recording.kind != "frame_folder" and registry.container(path) == path:
@@ -212,6 +210,8 @@ def _write_one(
         try:
             row = EpisodeWriter(recording, tmp, options).write(progress=(lambda n: ticks.put((episode, n))) if ticks else None)
             files = folder_files(tmp)
+            # hashed while it was read (the rest now); a folder's files are hashed on their own
+            digest = held.sha256() if held is not None else source_sha256(registry.container(path))
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise

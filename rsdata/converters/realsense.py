@@ -11,9 +11,14 @@ itself (one rosbags ``AnyReader`` over one open of the file, see
 how a message becomes ``key -> value`` pairs, how an image message is parsed, and
 which clock puts samples on the Unix epoch.
 
-The session makes two passes over one reader: every non-image message (static
-topics, per-frame metadata, IMU) when the recording is opened, then the images
-when its frames are iterated.
+The source is read once. Opening reads only what the streams' specs need: the
+static topics (file version, device and stream info, camera info, options; all
+written at the start) and each stream's first metadata, which decompresses the
+first chunk or two. Iterating the frames is the one pass over everything per
+sample: images, their metadata and the IMU, in the reader's bag-time order.
+Every metadata message of a sample carries its image's bag time, so a sample is
+complete when the bag time moves on; IMU samples are gathered on the way and
+filled into ``Recording.imu`` when the frames are exhausted.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from __future__ import annotations
 import heapq
 import re
 import struct
+from array import array
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
@@ -32,7 +38,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from rsdata.converters import profiles
+from rsdata.converters import profiles, ros1_chunks
 from rsdata.converters.profiles import RealSenseProfile
 from rsdata.converters.source import SourceFile, describe, source_file
 from rsdata.errors import RsdataError, SourceError
@@ -43,6 +49,7 @@ _TOPIC = re.compile(r"^/device_\d+/sensor_(?P<sensor>\d+)/(?P<type>[A-Za-z]+)_(?
 _OPTION = re.compile(r"^/device_\d+/sensor_(?P<sensor>\d+)/option/(?P<name>[^/]+)/value$")
 _SENSOR_INFO = re.compile(r"^/device_\d+/sensor_(?P<sensor>\d+)/info$")
 IMAGE_LEAVES = ("image/data", "image/data/compressed", "image/data/compressedDepth")
+SAMPLE_LEAVES = ("image/metadata", "imu/metadata", "imu/data")  # one or more messages per sample: the frame pass
 _CAMERA_INFO = ("info/camera_info", "image/camera_info")  # sensor_msgs/CameraInfo (ROS1, ROS2)
 _ENCODING = {"color": "rgb8", "depth": "16UC1", "infrared": "mono8"}  # what the decoded arrays hold
 _DEPTH16 = ("mono16", "16uc1", "z16", "y16")
@@ -53,6 +60,7 @@ _MODELS = {"Brown Conrady": "brown_conrady", "Inverse Brown Conrady": "inverse_b
            "Kannala Brandt4": "kannala_brandt4"}
 _GRAY = {False: cv2.COLOR_RGB2GRAY, True: cv2.COLOR_BGR2GRAY}
 _REORDER = 16  # frames buffered to emit a globally time-sorted sequence
+_PROBE_GROUPS = 500  # metadata samples looked at, per stream, for one with a wall clock
 
 Clock = Callable[[str, int, int, dict[str, str]], tuple[int, int]]  # (stream, header, bag, meta) -> wall, device
 # What our own parsing of file bytes raises on damage (a mutated length, a short buffer, an undecodable image);
@@ -185,7 +193,6 @@ class Scan:
     info: dict[str, dict[str, str]] = field(default_factory=dict)  # stream -> info and camera_info pairs
     cams: dict[str, Any] = field(default_factory=dict)  # stream -> first CameraInfo message
     meta: dict[tuple[str, int], dict[str, str]] = field(default_factory=dict)  # (stream, bag ns) -> metadata
-    imu: dict[str, list[tuple[int, int, tuple[float, float, float]]]] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)  # messages seen per topic
 
     def add_meta(self, stream: str, bag_ns: int, pairs: dict[str, str], where: str) -> None:
@@ -205,8 +212,13 @@ def reader_for(path: Path | SourceFile) -> AnyReader:
 
 
 def messages(reader: AnyReader, conns: list[Any], path: Path, what: str) -> Iterator[tuple[int, Any, int, bytes]]:
-    """``(n, connection, bag ns, raw)``; a damaged file becomes a located SourceError."""
-    it, n = reader.messages(connections=conns), 0
+    """``(n, connection, bag ns, raw)`` in bag-time order; a damaged file becomes a located SourceError.
+
+    A ROS1 bag is read chunk by chunk, each decompressed once (:mod:`rsdata.converters.ros1_chunks`).
+    """
+    bag = ros1_chunks.chunked_reader(reader)
+    it: Iterator[tuple[Any, int, Any]] = ros1_chunks.messages(bag, conns) if bag is not None else reader.messages(connections=conns)
+    n = 0
     while True:
         try:
             conn, bag_ns, raw = next(it)
@@ -221,19 +233,55 @@ def messages(reader: AnyReader, conns: list[Any], path: Path, what: str) -> Iter
 def deserialize(reader: AnyReader, raw: bytes, msgtype: str, path: Path, where: str) -> Any:
     """rosbags' deserialiser on one message's bytes; whatever it raises on damage becomes a located SourceError."""
     try:
-        return reader.deserialize(raw, msgtype)
+        return reader.deserialize(bytes(raw) if isinstance(raw, memoryview) else raw, msgtype)
     except Exception as exc:  # the library boundary: SerdeError, struct.error, IndexError, UnicodeDecodeError, ...
         raise SourceError(f"cannot read {msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
 
 
-def _scan(reader: AnyReader, topics: dict[str, Topic], gen: Generation, scan: Scan) -> Scan:
-    conns = [c for c in reader.connections if not (c.topic in topics and topics[c.topic].leaf in IMAGE_LEAVES)]
+def _static(reader: AnyReader, topics: dict[str, Topic], gen: Generation, scan: Scan) -> None:
+    """Every message that is not per sample: file version, device and stream info, camera info, options."""
+    conns = [c for c in reader.connections if not (c.topic in topics and topics[c.topic].leaf in IMAGE_LEAVES + SAMPLE_LEAVES)]
+    _read_into(scan, reader, conns, topics, gen)
+
+
+def _probe(reader: AnyReader, topics: dict[str, Topic], gen: Generation, scan: Scan) -> None:
+    """Each image stream's first metadata samples, up to the first with a wall clock (or ``_PROBE_GROUPS``).
+
+    The specs (depth units, timestamp domain) and ROS1's epoch offset need them
+    before the frame pass; reading stops as soon as they are known.
+    """
+    conns = [c for c in reader.connections if c.topic in topics and topics[c.topic].leaf == "image/metadata"]
+    waiting = {topics[c.topic].stream for c in conns}
+    last: dict[str, int] = {}
+    groups: dict[str, int] = {}
+
+    def wanted(conn: Any, bag_ns: int) -> bool:
+        stream = topics[conn.topic].stream
+        if stream in waiting and last.get(stream, bag_ns) != bag_ns:  # its previous sample is complete
+            if scan.profile.wall_clock_ms in scan.meta.get((stream, last[stream]), {}) or groups[stream] >= _PROBE_GROUPS:
+                waiting.discard(stream)
+        if stream not in waiting:
+            return False
+        groups[stream] = groups.get(stream, 0) + (last.get(stream) != bag_ns)
+        last[stream] = bag_ns
+        return True
+
+    _read_into(scan, reader, conns, topics, gen, wanted, lambda: not waiting)
+
+
+def _read_into(
+    scan: Scan, reader: AnyReader, conns: list[Any], topics: dict[str, Topic], gen: Generation,
+    wanted: Callable[[Any, int], bool] | None = None, done: Callable[[], bool] | None = None,
+) -> None:
     for _, conn, bag_ns, raw in messages(reader, conns, scan.path, gen.WHAT):
+        if wanted is not None and not wanted(conn, bag_ns):
+            if done is not None and done():
+                return
+            continue
         k = scan.counts[conn.topic] = scan.counts.get(conn.topic, -1) + 1
         where = f"{conn.topic} message {k}"
         msg = deserialize(reader, raw, conn.msgtype, scan.path, where)
         _take(scan, gen, topics.get(conn.topic), conn.topic, bag_ns, msg, where)
-    return scan
 
 
 def _take(scan: Scan, gen: Generation, topic: Topic | None, name: str, bag_ns: int, msg: Any, where: str) -> None:
@@ -254,10 +302,6 @@ def _take(scan: Scan, gen: Generation, topic: Topic | None, name: str, bag_ns: i
         scan.info.setdefault(topic.stream, {}).update(gen.pairs(msg))
     elif topic.leaf in ("image/metadata", "imu/metadata"):
         scan.add_meta(topic.stream, bag_ns, gen.pairs(msg), where)
-    elif topic.leaf == "imu/data":
-        vec = msg.linear_acceleration if topic.kind == "accel" else msg.angular_velocity
-        stamp = int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
-        scan.imu.setdefault(topic.stream, []).append((bag_ns, stamp, (vec.x, vec.y, vec.z)))
 
 
 def _intrinsics(info: dict[str, str], cam: Any | None, width: int, height: int) -> CameraIntrinsics | None:
@@ -310,13 +354,25 @@ def _spec(scan: Scan, topic: Topic) -> StreamSpec:
     return spec
 
 
-def _imu(scan: Scan, clock: Clock) -> tuple[ImuSamples, ...]:
-    out = []
-    for stream, samples in sorted(scan.imu.items()):
-        rows = sorted((clock(stream, h, b, scan.meta.get((stream, b), {}))[0], xyz) for b, h, xyz in samples)
-        xyz = np.array([r[1] for r in rows], np.float64).reshape(-1, 3)
-        out.append(ImuSamples(stream, np.array([r[0] for r in rows], np.int64), xyz))
-    return tuple(out)
+class _ImuGather:
+    """IMU samples met in the frame pass, kept as flat arrays (32 bytes a sample), sorted when done."""
+
+    def __init__(self) -> None:
+        self._stamps: dict[str, array[int]] = {}
+        self._xyz: dict[str, array[float]] = {}
+
+    def add(self, stream: str, wall_ns: int, xyz: tuple[float, float, float]) -> None:
+        self._stamps.setdefault(stream, array("q")).append(wall_ns)
+        self._xyz.setdefault(stream, array("d")).extend(xyz)
+
+    def samples(self) -> tuple[ImuSamples, ...]:
+        out = []
+        for stream in sorted(self._stamps):
+            stamps = np.frombuffer(self._stamps[stream], np.int64)
+            order = np.argsort(stamps, kind="stable")
+            xyz = np.frombuffer(self._xyz[stream], np.float64).reshape(-1, 3)
+            out.append(ImuSamples(stream, stamps[order], xyz[order]))
+        return tuple(out)
 
 
 def _counter(meta: dict[str, str], keys: tuple[str, ...], seq: int | None) -> int | None:
@@ -324,28 +380,74 @@ def _counter(meta: dict[str, str], keys: tuple[str, ...], seq: int | None) -> in
     return int(value) if value is not None and value.strip().isdigit() else seq
 
 
-def _frames(path: Path | SourceFile, topics: dict[str, Topic], scan: Scan, gen: Generation, clock: Clock) -> Iterator[Frame]:
-    """Decode every image message; emit frames in wall-clock order (a small reorder buffer)."""
+@dataclass
+class _Sample:
+    """What the frame pass has met at one bag time: images (decoded), IMU readings and each stream's metadata."""
+
+    bag_ns: int = -1
+    images: list[tuple[int, Topic, int, int | None, np.ndarray]] = field(default_factory=list)  # n, topic, header, seq
+    imu: list[tuple[str, int, tuple[float, float, float]]] = field(default_factory=list)  # stream, header ns, xyz
+    meta: dict[str, dict[str, str]] = field(default_factory=dict)
+
+
+def _frames(
+    path: Path | SourceFile, topics: dict[str, Topic], scan: Scan, gen: Generation, clock: Clock, recording: Recording
+) -> Iterator[Frame]:
+    """The one pass over every per-sample message: frames in wall-clock order (a small reorder buffer).
+
+    Messages come in bag-time order and every metadata message of a sample carries
+    its image's bag time, so a sample is complete when the bag time moves on. The
+    IMU readings met on the way are filled into ``recording.imu`` at the end.
+    """
     reader = reader_for(path)
     heap: list[tuple[int, int, Frame]] = []
+    frames: dict[str, int] = {}
     counts: dict[str, int] = {}
-    conns = [c for c in reader.connections if c.topic in topics and topics[c.topic].leaf in IMAGE_LEAVES]
+    imu = _ImuGather()
+    conns = [c for c in reader.connections if c.topic in topics and topics[c.topic].leaf in IMAGE_LEAVES + SAMPLE_LEAVES]
+    sample = _Sample()
     for n, conn, bag_ns, raw in messages(reader, conns, scan.path, gen.WHAT):
+        if bag_ns != sample.bag_ns:
+            yield from _complete(sample, scan, clock, heap, imu)
+            sample = _Sample(bag_ns)
         topic = topics[conn.topic]
-        k = counts[topic.stream] = counts.get(topic.stream, -1) + 1
-        where = f"{topic.stream} frame {k}"
-        try:
-            header_ns, seq, image = gen.image(reader, conn, raw, topic.kind, (scan.path, where))
-        except DAMAGE as exc:
-            raise SourceError(f"cannot decode {topic.stream} image: {describe(exc)}", scan.path, where) from exc
-        meta = scan.meta.get((topic.stream, bag_ns), {})
-        wall, device = clock(topic.stream, header_ns, bag_ns, meta)
-        frame = Frame(topic.stream, wall, image, _counter(meta, scan.profile.frame_counter, seq), device)
-        heapq.heappush(heap, (wall, n, frame))
-        if len(heap) > _REORDER:
-            yield heapq.heappop(heap)[2]
+        if topic.leaf in IMAGE_LEAVES:
+            k = frames[topic.stream] = frames.get(topic.stream, -1) + 1
+            where = f"{topic.stream} frame {k}"
+            try:
+                header_ns, seq, image = gen.image(reader, conn, raw, topic.kind, (scan.path, where))
+            except DAMAGE as exc:
+                raise SourceError(f"cannot decode {topic.stream} image: {describe(exc)}", scan.path, where) from exc
+            sample.images.append((n, topic, header_ns, seq, image))
+            continue
+        k = counts[conn.topic] = counts.get(conn.topic, -1) + 1
+        where = f"{conn.topic} message {k}"
+        msg = deserialize(reader, raw, conn.msgtype, scan.path, where)
+        if topic.leaf == "imu/data":
+            vec = msg.linear_acceleration if topic.kind == "accel" else msg.angular_velocity
+            stamp = int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
+            sample.imu.append((topic.stream, stamp, (vec.x, vec.y, vec.z)))
+        else:
+            pairs = gen.pairs(msg)
+            for key in (scan.profile.wall_clock_ms, scan.profile.device_clock_ms):
+                ms_to_ns(pairs.get(key), scan.path, where)
+            sample.meta.setdefault(topic.stream, {}).update(pairs)
+    yield from _complete(sample, scan, clock, heap, imu)
     while heap:
         yield heapq.heappop(heap)[2]
+    recording.imu = imu.samples()
+
+
+def _complete(sample: _Sample, scan: Scan, clock: Clock, heap: list[tuple[int, int, Frame]], imu: _ImuGather) -> Iterator[Frame]:
+    """Put one complete sample's frames on the reorder heap (yielding what leaves it) and its IMU readings aside."""
+    for n, topic, header_ns, seq, image in sample.images:
+        meta = sample.meta.get(topic.stream, {})
+        wall, device = clock(topic.stream, header_ns, sample.bag_ns, meta)
+        heapq.heappush(heap, (wall, n, Frame(topic.stream, wall, image, _counter(meta, scan.profile.frame_counter, seq), device)))
+        if len(heap) > _REORDER:
+            yield heapq.heappop(heap)[2]
+    for stream, header_ns, xyz in sample.imu:
+        imu.add(stream, clock(stream, header_ns, sample.bag_ns, sample.meta.get(stream, {}))[0], xyz)
 
 
 def _check_connections(reader: AnyReader, path: Path) -> None:
@@ -367,7 +469,7 @@ def _opening(exc: BaseException) -> str:
 
 
 def open_recording(path: Path | SourceFile, gen: Generation, profile: str | None = None) -> Recording:
-    """Open a librealsense recording: metadata and IMU now (one pass), frames lazily (a second)."""
+    """Open a librealsense recording: the static topics and first metadata now, the one pass over samples lazily."""
     settings = profiles.load(profile or "realsense", RealSenseProfile)
     where = path.path if isinstance(path, SourceFile) else Path(path)
     source = source_file(path) if isinstance(path, SourceFile) or where.is_file() else where
@@ -379,13 +481,17 @@ def open_recording(path: Path | SourceFile, gen: Generation, profile: str | None
         raise SourceError(f"cannot read {gen.WHAT}: {describe(exc)}", where, _opening(exc)) from exc
     _check_connections(reader, where)
     topics = topic_map([c.topic for c in reader.connections], settings)
-    scan = _scan(reader, topics, gen, Scan(where, settings))
+    scan = Scan(where, settings)
+    _static(reader, topics, gen, scan)
+    _probe(reader, topics, gen, scan)
     streams = _streams(scan, topics)
     if not streams:
         raise SourceError("no RealSense image streams (no /device_N/sensor_N/<Type>_N/image/data topics)", where)
     clock = gen.clock(scan, reader, topics)
-    return Recording(
+    recording = Recording(
         source=where, kind=gen.KIND, episode=sanitize_episode_id(where.name if where.is_dir() else where.stem),
-        streams=streams, frames=lambda: _frames(source, topics, scan, gen, clock), imu=_imu(scan, clock),
-        device=dict(scan.device), stream_metadata={"file_version": scan.file_version, **scan.extra, **scan.options},
+        streams=streams, device=dict(scan.device),
+        stream_metadata={"file_version": scan.file_version, **scan.extra, **scan.options},
     )
+    recording.frames = lambda: _frames(source, topics, scan, gen, clock, recording)
+    return recording

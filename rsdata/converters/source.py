@@ -17,6 +17,7 @@ import hashlib
 import io
 import os
 import stat
+import threading
 import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -29,6 +30,7 @@ from rosbags.typesys import Stores, get_typestore
 from rsdata.errors import SourceError
 
 _BLOCK = 1 << 20
+_GAP = 1 << 20  # the longest gap before a read that hashing while reading fills in
 _HELD: dict[Path, SourceFile] = {}
 _SPECIAL = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"), (stat.S_ISFIFO, "FIFO"),
             (stat.S_ISSOCK, "socket"))
@@ -66,6 +68,7 @@ class _View(io.RawIOBase):
         left = max(0, self._source.size - self._pos)
         size = left if size is None or size < 0 else min(size, left)  # never more than the file holds
         data = os.pread(self._source.fileno(), size, self._pos) if size else b""
+        self._source.saw(self._pos, data)
         self._pos += len(data)
         return data
 
@@ -107,8 +110,12 @@ class SourceFile:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self._fd: int | None = None
+        self._size = 0
         self._close: weakref.finalize | None = None
         self._digest: str | None = None
+        self._hash = hashlib.sha256()
+        self._hashed = 0  # the content hash covers bytes [0, _hashed)
+        self._lock = threading.Lock()
         self._reader: AnyReader | None = None
 
     def fileno(self) -> int:
@@ -119,26 +126,56 @@ class SourceFile:
             if not stat.S_ISREG(os.fstat(fd).st_mode):
                 os.close(fd)
                 raise SourceError("not a regular file: refused unread", self.path)
-            self._fd = fd
+            self._fd, self._size = fd, os.fstat(fd).st_size
             self._close = weakref.finalize(self, os.close, self._fd)
         return self._fd
 
     @property
     def size(self) -> int:
-        return os.fstat(self.fileno()).st_size
+        """The size when the file was opened: a source is read as it was then."""
+        self.fileno()
+        return self._size
 
     def head(self, size: int) -> bytes:
         """The first ``size`` bytes (magic numbers for detection)."""
         return os.pread(self.fileno(), size, 0)
 
+    def pread(self, offset: int, size: int) -> bytes:
+        """``size`` bytes at ``offset`` (fewer at the end of the file), hashed on the way when they continue the hash."""
+        data = os.pread(self.fileno(), max(0, min(size, self._size - offset)), offset)
+        self.saw(offset, data)
+        return data
+
+    def saw(self, offset: int, data: bytes) -> None:
+        """Hash while reading: bytes a reader got at ``offset`` extend the content hash when they continue it.
+
+        Readers go through a file mostly in order (a bag's chunks, a video's
+        packets); a short gap before a read (a bag's per-chunk index records) is
+        read and hashed here, a long jump (to an index at the end) is left for
+        :meth:`sha256` to finish.
+        """
+        end = offset + len(data)
+        if end <= self._hashed or offset > self._hashed + _GAP or self._digest is not None:
+            return
+        with self._lock:
+            if offset > self._hashed:
+                gap = os.pread(self.fileno(), offset - self._hashed, self._hashed)
+                if len(gap) != offset - self._hashed:
+                    return
+                self._hash.update(gap)
+                self._hashed = offset
+            if offset <= self._hashed < end:
+                self._hash.update(memoryview(data)[self._hashed - offset :])
+                self._hashed = end
+
     def sha256(self) -> str:
-        """Hex sha256 of the content, read through the same descriptor (computed once)."""
-        if self._digest is None:
-            digest, offset = hashlib.sha256(), 0
-            while block := os.pread(self.fileno(), _BLOCK, offset):
-                digest.update(block)
-                offset += len(block)
-            self._digest = digest.hexdigest()
+        """Hex sha256 of the content: what reading has hashed so far, then the rest (computed once)."""
+        with self._lock:
+            if self._digest is None:
+                while block := os.pread(self.fileno(), min(_BLOCK, max(0, self._size - self._hashed)), self._hashed):
+                    self._hash.update(block)
+                    self._hashed += len(block)
+                self._digest = self._hash.hexdigest()
         return self._digest
 
     def reader(self) -> AnyReader:
@@ -157,6 +194,8 @@ class SourceFile:
         if self._close is not None:
             self._close()
         self._fd, self._close = None, None
+        if self._digest is None:  # a partial hash does not outlive the open it was read through
+            self._hash, self._hashed = hashlib.sha256(), 0
 
     # rosbags' RPath protocol (and what its readers ask of a path)
     def open(self, mode: str = "rb", *_args: Any, **_kwargs: Any) -> io.BufferedReader:

@@ -32,6 +32,7 @@ from rsdata.errors import SourceError
 from rsdata.format import align, chunking, codecs, mcap_streams, tables
 from rsdata.format.chunking import GroupedWriter
 from rsdata.format.layout import MCAP, TABLE_FILES
+from rsdata.format.mcap_parallel import ParallelChunkWriter
 from rsdata.format.records import COLOR, COLOR_CODECS, DEPTH, Frame, ImuSamples, JointTrajectory, Recording, StreamSpec
 
 DEFAULT_CODEC = "jpeg"
@@ -137,15 +138,21 @@ class EpisodeWriter:
     def write(self, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
         """Write the MCAP and the tables; return the episode row."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        with (self.out_dir / MCAP).open("wb") as handle:
-            raw = McapWriter(handle, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        workers = max(1, self.options.workers)
+        with (self.out_dir / MCAP).open("wb") as handle, \
+                ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rsdata-compress") as compress:
+            raw = ParallelChunkWriter(handle, pool=compress, depth=2 * workers, chunk_size=CHUNK_SIZE,
+                                      compression=CompressionType.ZSTD)
             raw.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
             writer = _ThreadedWriter(raw, CHUNK_SIZE)
             try:
                 channels = mcap_streams.ChannelRegistry(writer)
+                imu_known = bool(self.recording.imu)
                 side = self._side_streams(writer, channels)
                 self._write_frames(writer, channels, progress, side)
                 side.write_until(None)
+                if not imu_known and self.recording.imu:
+                    self._late_imu(writer, channels)
                 writer.add_metadata("rsdata.episode", self._mcap_metadata())
                 writer.finish()
             finally:
@@ -204,8 +211,10 @@ class EpisodeWriter:
                     pending.append((spec.name, index, encoder.submit(frame.image)))
                 else:
                     rows.keyframes.append(index)
-                    msg = mcap_streams.raw_image_message(spec.name, frame.timestamp_ns, frame.image)
-                    self._add(writer, channels, mcap_streams.image_topic(spec.name), frame.timestamp_ns, index, msg)
+                    data = mcap_streams.raw_image_bytes(spec.name, frame.timestamp_ns, frame.image)
+                    writer.add_message(channel_id=channels.channels[mcap_streams.image_topic(spec.name)],
+                                       log_time=frame.timestamp_ns, publish_time=frame.timestamp_ns, sequence=index,
+                                       data=data)
                 while pending and (len(pending) > 4 * workers or _ready(pending[0][2])):
                     self._drain_one(writer, channels, pending)
                 if progress is not None:
@@ -278,6 +287,20 @@ class EpisodeWriter:
 
             side.add(channel, samples.timestamp_ns, imu_payload)
         return side
+
+    def _late_imu(self, writer: GroupedWriter, channels: mcap_streams.ChannelRegistry) -> None:
+        """IMU samples a one-pass converter gathered while its frames were read, in chunks of their own.
+
+        Written after the frames, they get their own chunk group, so no colour or
+        depth chunk spans the episode and a frame read never decompresses them.
+        """
+        for samples in self.recording.imu:
+            topic = mcap_streams.imu_topic(samples.sensor)
+            channel = channels.json(topic, mcap_streams.IMU_JSON_SCHEMA, group=f"late:{topic}")
+            for i in range(len(samples)):
+                t = int(samples.timestamp_ns[i])
+                writer.add_message(channel_id=channel, log_time=t, publish_time=t, sequence=i,
+                                   data=mcap_streams.imu_payload(t, samples.xyz[i]))
 
     # -- tables ---------------------------------------------------------------------------------
 

@@ -93,13 +93,15 @@ class ChannelRegistry:
             self._schemas[name] = self._writer.register_schema(name=name, encoding="protobuf", data=data)
         return self._channel(topic, self._schemas[name], "protobuf", metadata, chunk_group(topic, name))
 
-    def json(self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None = None) -> int:
-        """Register ``topic`` carrying JSON messages described by a JSON Schema."""
+    def json(
+        self, topic: str, schema: dict[str, Any], metadata: dict[str, str] | None = None, group: str = MAIN_GROUP
+    ) -> int:
+        """Register ``topic`` carrying JSON messages described by a JSON Schema (in ``group``'s chunks)."""
         name = schema["title"]
         if name not in self._schemas:
             data = json.dumps(schema).encode()
             self._schemas[name] = self._writer.register_schema(name=name, encoding="jsonschema", data=data)
-        return self._channel(topic, self._schemas[name], "json", metadata)
+        return self._channel(topic, self._schemas[name], "json", metadata, group)
 
     def _channel(
         self, topic: str, schema_id: int, encoding: str, metadata: dict[str, str] | None, group: str = MAIN_GROUP
@@ -125,22 +127,43 @@ def color_message_class(codec: str) -> Any:
 
 def raw_image_message(stream: str, ns: int, image: np.ndarray) -> RawImage:
     """A lossless ``foxglove.RawImage`` (16UC1 depth, mono8 infrared, rgb8)."""
-    if image.dtype == np.uint16:
-        encoding = "16UC1"
-    elif image.ndim == 3:
-        encoding = "rgb8"
-    else:
-        encoding = "mono8"
     contiguous = np.ascontiguousarray(image)
-    return RawImage(
-        timestamp=stamp(ns),
-        frame_id=frame_id(stream),
-        width=int(image.shape[1]),
-        height=int(image.shape[0]),
-        encoding=encoding,
-        step=int(contiguous.strides[0]),
-        data=contiguous.tobytes(),
-    )
+    return RawImage(timestamp=stamp(ns), frame_id=frame_id(stream), width=int(image.shape[1]),
+                    height=int(image.shape[0]), encoding=_raw_encoding(image), step=int(contiguous.strides[0]),
+                    data=contiguous.tobytes())
+
+
+def raw_image_bytes(stream: str, ns: int, image: np.ndarray) -> bytes:
+    """``raw_image_message(...).SerializeToString()`` with the pixels copied once, not three times.
+
+    Protobuf writes fields in number order (timestamp 1 … step 5, data 6,
+    frame_id 7), so the bytes are the fields before ``data``, its tag and length,
+    the pixels, then ``frame_id``: exactly what ``SerializeToString`` gives.
+    """
+    contiguous = np.ascontiguousarray(image)
+    head = RawImage(timestamp=stamp(ns), width=int(image.shape[1]), height=int(image.shape[0]),
+                    encoding=_raw_encoding(image), step=int(contiguous.strides[0])).SerializeToString()
+    tail = RawImage(frame_id=frame_id(stream)).SerializeToString()
+    pixels = contiguous.data.cast("B")
+    return b"".join((head, _DATA_TAG, _varint(pixels.nbytes), pixels, tail))
+
+
+_DATA_TAG = bytes([6 << 3 | 2])  # RawImage.data: field 6, length-delimited
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while True:
+        byte, value = value & 0x7F, value >> 7
+        out.append(byte | (0x80 if value else 0))
+        if not value:
+            return bytes(out)
+
+
+def _raw_encoding(image: np.ndarray) -> str:
+    if image.dtype == np.uint16:
+        return "16UC1"
+    return "rgb8" if image.ndim == 3 else "mono8"
 
 
 def decode_raw_image(payload: bytes) -> np.ndarray:

@@ -118,7 +118,7 @@ class Recording:
     streams: tuple[StreamSpec, ...] = ()
     frames: Callable[[], Iterator[Frame]] = lambda: iter(())
     joints: JointTrajectory | None = None
-    imu: tuple[ImuSamples, ...] = ()
+    imu: tuple[ImuSamples, ...] = ()  # a converter that reads its source once fills it while frames are iterated
     device: dict[str, str] = field(default_factory=dict)
     annotations_dir: Path | None = None
     labels: tuple[SourceLabel, ...] = ()  # labels read from the source itself (validated like any label)

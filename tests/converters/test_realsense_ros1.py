@@ -90,7 +90,10 @@ def test_generated_bags_round_trip_exactly(tmp_path: Path, version: int, compres
 
 def test_imu_streams_keep_their_own_rates(tmp_path: Path) -> None:
     bag = write_realsense_bag(tmp_path / "imu.bag", BagSpec(frames=6, width=32, height=24, imu=True))
-    imu = {s.sensor: s for s in realsense_ros1.open_recording(bag).imu}
+    rec = realsense_ros1.open_recording(bag)
+    assert rec.imu == ()  # the bag is read once: its IMU is gathered while the frames are iterated
+    assert sum(1 for _ in rec.frames()) == 12
+    imu = {s.sensor: s for s in rec.imu}
     accel, gyro = imu["accel"], imu["gyro"]
     assert np.median(np.diff(accel.timestamp_ns)) == 5_000_000  # 200 Hz
     assert np.median(np.diff(gyro.timestamp_ns)) == 2_500_000  # 400 Hz

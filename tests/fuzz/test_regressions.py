@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 from fixture_paths import FIXTURES, LIBREALSENSE_BAG, needs_fixtures
+from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.typesys import TypesysError
 from rosbags.typesys.store import Typestore
 
@@ -154,12 +155,14 @@ def test_serde_size_mismatch(tmp_path: Path) -> None:
     assert err.where == "text message 0" and "size mismatch for 'std_msgs/msg/String'" in err.message
 
 
-def test_struct_error_on_short_message(tmp_path: Path) -> None:
+def test_short_message_record_is_located(tmp_path: Path) -> None:
+    """rosbags' index reader handed the 1-byte record to the deserialiser (a struct.error); the chunk walk that
+    reads each chunk once finds the record lengths no longer add up, at the same message."""
     buf = bytearray(ROS_COMM_BAG.read_bytes())
     _, data, _ = first_message(buf, size=4)  # a std_msgs/Int32
     buf[data - 4 : data] = (1).to_bytes(4, "little")  # its record now says 1 byte
     err = refused(write(tmp_path, "struct.bag", buf), kind="realsense-ros1")
-    assert err.where == "numbers message 0" and "unpack_from requires a buffer of at least 4 bytes" in err.message
+    assert err.where == "message 0" and "runs past its end" in err.message and "chunk at byte 4117" in err.message
 
 
 def test_bare_assertion_in_the_index(tmp_path: Path) -> None:
@@ -178,7 +181,22 @@ def test_key_error_129_unknown_connection(tmp_path: Path) -> None:
     start, end = fields["conn"]
     buf[start:end] = (129).to_bytes(4, "little")
     err = refused(write(tmp_path, "conn.bag", buf), kind="realsense-ros1")
-    assert isinstance(err.__cause__, KeyError) and err.where == "message 0" and "KeyError: 129" in err.message
+    assert err.where == "message 0" and "names connection 129, which the bag does not list" in err.message
+
+
+def test_message_moved_to_another_connection_is_located(tmp_path: Path) -> None:
+    """A message record naming another listed connection no longer matches the chunk's index counts."""
+    buf = bytearray(ROS_COMM_BAG.read_bytes())
+    fields, _, _ = first_message(buf)
+    start, end = fields["conn"]
+    conn = int.from_bytes(buf[start:end], "little")
+    with Ros1Reader(ROS_COMM_BAG) as bag:  # rosbags lists the connections
+        others = sorted({c.id for c in bag.connections} - {conn})
+    if not others:
+        pytest.skip("the bag's first chunk lists one connection")
+    buf[start:end] = others[0].to_bytes(4, "little")
+    err = refused(write(tmp_path, "moved.bag", buf), kind="realsense-ros1")
+    assert "its index says" in err.message and "chunk at byte" in err.message
 
 
 def test_huge_length_field_is_not_read(tmp_path: Path) -> None:

@@ -1,0 +1,143 @@
+"""The messages of a ROS1 bag in bag-time order, each chunk read and decompressed once.
+
+rosbags' ``Reader.messages`` merges the per-connection indexes by time and keeps
+one decompressed chunk: wherever messages of equal or overlapping times sit in
+different chunks (every librealsense frame splits its image and metadata across
+a chunk boundary), it decompresses the same chunk again. On a 640x480 RGB-D bag
+that is five decompressions a chunk. This reader walks the chunks that hold a
+wanted connection in file order, decompresses each once and merges their
+messages by time with a buffer bounded by how far chunks overlap in time (read
+from the chunk infos). rosbags still parses the index; the records inside a
+chunk are walked here (``op=2`` message data; ``op=7`` connection copies skipped).
+
+Order is rosbags' own: by time, ties in the order the connections were given,
+then file order.
+"""
+
+from __future__ import annotations
+
+import heapq
+import struct
+from collections.abc import Collection, Iterator
+from typing import Any
+
+from rosbags.interfaces import Connection
+from rosbags.rosbag1 import Reader as Ros1Reader
+
+from rsdata.converters.source import SourceFile
+
+_U32 = struct.Struct("<I")
+_MSGDATA, _CONNECTION = 2, 7
+
+
+def chunked_reader(reader: Any) -> Ros1Reader | None:
+    """The rosbags ROS1 reader behind an ``AnyReader`` of one bag whose index this module can walk, else ``None``."""
+    readers: list[Any] = list(getattr(reader, "readers", []))
+    if len(readers) != 1 or not isinstance(readers[0], Ros1Reader):
+        return None
+    bag = readers[0]
+    if not all(hasattr(bag, name) for name in ("chunk_infos", "chunks", "bio")):
+        return None  # another rosbags layout: the caller falls back to Reader.messages
+    return bag
+
+
+def messages(bag: Ros1Reader, connections: Collection[Connection]) -> Iterator[tuple[Connection, int, memoryview]]:
+    """``(connection, bag ns, raw)`` of the given connections, in time order; every chunk decompressed once."""
+    rank = {c.id: k for k, c in enumerate(connections)}
+    known = {c.id for c in bag.connections}
+    by_id = {c.id: c for c in connections}
+    infos = sorted((i for i in bag.chunk_infos if any(cid in rank for cid in i.connection_counts)), key=lambda i: i.pos)
+    later_start = [0] * len(infos)  # the earliest time any chunk from k on can hold
+    low = 2**63 - 1
+    for k in range(len(infos) - 1, -1, -1):
+        low = min(low, infos[k].start_time)
+        later_start[k] = low
+    heap: list[tuple[int, int, int, int, memoryview]] = []
+    serial = 0
+    for k, info in enumerate(infos):
+        while heap and heap[0][0] < later_start[k]:
+            _t, _r, _s, cid, raw = heapq.heappop(heap)
+            yield by_id[cid], _t, raw
+        for cid, time, raw in _records(bag, info, rank, known):
+            heapq.heappush(heap, (time, rank[cid], serial, cid, raw))
+            serial += 1
+    while heap:
+        time, _r, _s, cid, raw = heapq.heappop(heap)
+        yield by_id[cid], time, raw
+
+
+def _records(bag: Ros1Reader, info: Any, wanted: Collection[int], known: Collection[int]) -> Iterator[tuple[int, int, memoryview]]:
+    """``(connection id, time ns, raw)`` of the wanted connections' messages in one chunk, in file order.
+
+    Every message must name a connection the bag lists, and each wanted
+    connection must have as many messages as the chunk's index entry says.
+    """
+    pos = info.pos
+    chunk = bag.chunks[pos]
+    found = dict.fromkeys(wanted, 0)
+    source = getattr(bag, "path", None)
+    if isinstance(source, SourceFile):  # one pread, hashed on the way, no buffered copy
+        packed = source.pread(chunk.datapos, chunk.datasize)
+    else:
+        assert bag.bio is not None
+        bag.bio.seek(chunk.datapos)
+        packed = bag.bio.read(chunk.datasize)
+    if len(packed) != chunk.datasize:
+        raise ValueError(f"chunk at byte {pos} is cut short: {len(packed)} of {chunk.datasize} bytes")
+    data = memoryview(chunk.decompressor(packed))
+    off, end = 0, len(data)
+    while off < end:
+        head_len = _length(data, off, pos)
+        fields = _fields(data[off + 4 : off + 4 + head_len], pos, off)
+        off += 4 + head_len
+        size = _length(data, off, pos)
+        off += 4
+        op = fields.get("op", b"")
+        if op[:1] == bytes([_MSGDATA]):
+            cid = _U32.unpack(_exact(fields, "conn", 4, pos, off))[0]
+            if cid not in known:
+                raise ValueError(f"chunk at byte {pos}: message record at chunk offset {off} names connection {cid}, "
+                                 "which the bag does not list")
+            if cid in wanted:
+                found[cid] += 1
+                sec, nsec = struct.unpack("<II", _exact(fields, "time", 8, pos, off))
+                yield cid, sec * 10**9 + nsec, data[off : off + size]
+        elif op[:1] != bytes([_CONNECTION]):
+            raise ValueError(f"chunk at byte {pos}: unexpected record op {op!r} at chunk offset {off}")
+        off += size
+    for cid, count in found.items():
+        if count != info.connection_counts.get(cid, 0):
+            raise ValueError(f"chunk at byte {pos} holds {count} messages of connection {cid}; "
+                             f"its index says {info.connection_counts.get(cid, 0)}")
+
+
+def _length(data: memoryview, off: int, pos: int) -> int:
+    """A uint32 length at ``off`` that must fit in the rest of the chunk."""
+    if off + 4 > len(data):
+        raise ValueError(f"chunk at byte {pos} ends inside a record length at chunk offset {off}")
+    (size,) = _U32.unpack_from(data, off)
+    if off + 4 + size > len(data):
+        raise ValueError(f"chunk at byte {pos}: record of {size} bytes at chunk offset {off} runs past its end")
+    return size
+
+
+def _fields(head: memoryview, pos: int, off: int) -> dict[str, bytes]:
+    """A record header's ``name=value`` fields."""
+    out: dict[str, bytes] = {}
+    i = 0
+    while i < len(head):
+        size = _length(head, i, pos)
+        field = bytes(head[i + 4 : i + 4 + size])
+        name, sep, value = field.partition(b"=")
+        if not sep:
+            raise ValueError(f"chunk at byte {pos}: header field without '=' at chunk offset {off + i}")
+        out[name.decode("ascii", "replace")] = value
+        i += 4 + size
+    return out
+
+
+def _exact(fields: dict[str, bytes], name: str, size: int, pos: int, off: int) -> bytes:
+    value = fields.get(name, b"")
+    if len(value) != size:
+        raise ValueError(f"chunk at byte {pos}: message record at chunk offset {off} has no {size}-byte {name!r}")
+    return value
