@@ -40,7 +40,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from rsdata.converters import profiles, ros1_chunks
 from rsdata.converters.profiles import RealSenseProfile
-from rsdata.converters.source import SourceFile, describe, source_file
+from rsdata.converters.source import CachedTypesReader, SourceFile, describe, source_file
 from rsdata.errors import RsdataError, SourceError
 from rsdata.format.layout import sanitize_episode_id
 from rsdata.format.records import CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
@@ -206,7 +206,7 @@ def reader_for(path: Path | SourceFile) -> AnyReader:
     """The open reader of a file source (shared, see :func:`source_file`) or of a rosbag2 folder."""
     if isinstance(path, SourceFile) or Path(path).is_file():
         return source_file(path).reader()
-    reader = AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+    reader = CachedTypesReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
     reader.open()
     return reader
 

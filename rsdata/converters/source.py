@@ -19,6 +19,7 @@ import os
 import stat
 import threading
 import weakref
+from collections import OrderedDict
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -104,6 +105,52 @@ class _Bounded(io.BufferedReader):
         return super().read(size)
 
 
+_TYPESTORES: OrderedDict[tuple[Any, ...], Any] = OrderedDict()  # message definitions -> typestore built from them
+_TYPESTORE_CACHE = 16
+_TYPESTORE_LOCK = threading.Lock()
+
+
+class _NoEnter:
+    """Stands in for the reader's exit stack while rosbags builds a typestore for readers already entered."""
+
+    @staticmethod
+    def enter_context(context: Any) -> Any:
+        return context
+
+
+class CachedTypesReader(AnyReader):
+    """rosbags' ``AnyReader`` that reuses the typestore of earlier recordings with the same message definitions.
+
+    ``AnyReader`` parses every embedded definition and compiles every deserialiser
+    afresh for each file: ~40 ms a bag, more than reading a short episode. Bags
+    from one recorder share their definitions, so the typestore rosbags built (and
+    checked against the connections' digests) for the first one serves the rest.
+    """
+
+    def _open(self) -> None:
+        assert self.stack is not None
+        for reader in self.readers:
+            self.stack.enter_context(reader)
+        connections = [c for r in self.readers for c in r.connections]
+        key = (self.is2, tuple(sorted({(c.msgtype, str(c.msgdef.format), c.msgdef.data, c.digest) for c in connections})))
+        with _TYPESTORE_LOCK:
+            cached = _TYPESTORES.get(key)
+            if cached is not None:
+                _TYPESTORES.move_to_end(key)
+        if cached is not None:
+            self.connections, self.typestore = connections, cached
+            return
+        stack, self.stack = self.stack, _NoEnter()  # type: ignore[assignment]
+        try:
+            super()._open()  # rosbags' own parsing and digest checks, the readers already entered
+        finally:
+            self.stack = stack
+        with _TYPESTORE_LOCK:
+            _TYPESTORES[key] = self.typestore
+            while len(_TYPESTORES) > _TYPESTORE_CACHE:
+                _TYPESTORES.popitem(last=False)
+
+
 class SourceFile:
     """A source file opened at most once while it is in use (reopened only after :meth:`close`)."""
 
@@ -181,7 +228,7 @@ class SourceFile:
     def reader(self) -> AnyReader:
         """An open rosbags ``AnyReader`` over this file, created once and kept until :meth:`close`."""
         if self._reader is None:
-            reader = AnyReader([self], default_typestore=get_typestore(Stores.ROS2_HUMBLE))  # type: ignore[list-item]
+            reader = CachedTypesReader([self], default_typestore=get_typestore(Stores.ROS2_HUMBLE))  # type: ignore[list-item]
             reader.open()
             self._reader = reader
         return self._reader

@@ -12,6 +12,8 @@ import os
 import shlex
 import struct
 import zlib
+from array import array
+from bisect import bisect_left
 from collections import Counter
 from io import BytesIO
 from pathlib import Path
@@ -195,8 +197,10 @@ class _Scan:
     """One pass over an MCAP file's records, like ``mcap doctor``; problems become findings.
 
     The file is streamed (see :class:`_Stream`): what is kept per chunk is its times,
-    lengths and, for the chunk just read, its messages' (channel, log time) by offset,
-    so memory does not grow with the episode's length.
+    lengths and, for the chunk just read, its messages' (channel, log time) by offset.
+    Chunks and message indexes are kept as flat arrays in file order (about 60 bytes a
+    chunk, looked up by bisection) and each summary ChunkIndex is checked as it is
+    read, not kept, so memory barely grows with the episode's length.
     """
 
     def __init__(self, path: Path, episode: str, hint: str) -> None:
@@ -204,10 +208,9 @@ class _Scan:
         self.findings: list[Finding] = []
         self.defs: dict[tuple[type, int], tuple[int, Any]] = {}  # (Schema|Channel, id) -> first (offset, record)
         self.counts: Counter[int] = Counter()  # messages actually read, per channel
-        self.chunks: dict[int, tuple[int, int, int, int]] = {}  # offset -> start time, end time, length, size
+        self.chunks = _Chunks()
         self.inner: tuple[int, dict[int, tuple[int, int]]] = (-1, {})  # last chunk: offset, {at: (channel, time)}
-        self.message_indexes: dict[int, int] = {}  # offset -> channel id
-        self.chunk_indexes: list[tuple[int, ChunkIndex]] = []
+        self.message_indexes = (array("q"), array("q"))  # offsets (ascending), channel ids
         self.stats: tuple[int, Statistics] | None = None
         self.data_end: int | None = None  # offset just past DataEnd
 
@@ -261,7 +264,7 @@ class _Scan:
             elif isinstance(rec, Statistics):
                 self.stats = (pos, rec)
             elif isinstance(rec, ChunkIndex):
-                self.chunk_indexes.append((pos, rec))
+                self.chunk_index(pos, rec)
             elif isinstance(rec, Footer):
                 return pos, rec
             else:
@@ -287,7 +290,7 @@ class _Scan:
 
     def chunk(self, pos: int, length: int, chunk: Chunk) -> None:
         inner: dict[int, tuple[int, int]] = {}
-        self.chunks[pos] = (chunk.message_start_time, chunk.message_end_time, length, len(chunk.data))
+        self.chunks.add(pos, (chunk.message_start_time, chunk.message_end_time, length, len(chunk.data)))
         self.inner = (pos, inner)
         if chunk.compression not in ("zstd", ""):
             self.add("mcap-chunk", pos, f"chunk compression {chunk.compression!r} is not zstd")
@@ -314,13 +317,30 @@ class _Scan:
                      f"its messages span {min(times)}..{max(times)}")
 
     def message_index(self, pos: int, index: MessageIndex, chunk_at: int) -> None:
-        self.message_indexes[pos] = index.channel_id
+        self.message_indexes[0].append(pos)
+        self.message_indexes[1].append(index.channel_id)
         inner = self.inner[1] if self.inner[0] == chunk_at else {}
         for log_time, offset in index.records:
             if inner.get(offset) != (index.channel_id, log_time):
                 self.add("mcap-message-index", pos, f"entry (time {log_time}, offset {offset}) does not point at a "
                          f"message of channel {index.channel_id} in the chunk at byte {chunk_at}")
                 return
+
+    def chunk_index(self, pos: int, ci: ChunkIndex) -> None:
+        """One summary ChunkIndex against the chunk and message indexes the data section held."""
+        said = (ci.message_start_time, ci.message_end_time, ci.chunk_length, ci.compressed_size)
+        chunk = self.chunks.index(ci.chunk_start_offset)
+        if chunk is None:
+            self.add("mcap-chunk-index", pos, f"points at byte {ci.chunk_start_offset}, not a Chunk record")
+            return
+        if said != chunk:
+            self.add("mcap-chunk-index", pos, f"disagrees with the chunk at byte {ci.chunk_start_offset} "
+                     f"(times {ci.message_start_time}..{ci.message_end_time}, length or size)")
+        offsets, channels = self.message_indexes
+        for channel, offset in ci.message_index_offsets.items():
+            k = bisect_left(offsets, offset)
+            if k == len(offsets) or offsets[k] != offset or channels[k] != channel:
+                self.add("mcap-chunk-index", pos, f"byte {offset} is no MessageIndex of channel {channel}")
 
     def cross_check(self, data: _Stream, fpos: int, footer: Footer) -> None:
         """Summary against data: summary CRC, chunk indexes, statistics, channels' schemas."""
@@ -337,18 +357,7 @@ class _Scan:
         if footer.summary_crc not in (0, crc):
             self.add("mcap-summary-crc", footer.summary_start,
                      f"summary CRC {footer.summary_crc:#010x} in the Footer, computed {crc:#010x}")
-        for pos, ci in self.chunk_indexes:
-            if ci.chunk_start_offset not in self.chunks:
-                self.add("mcap-chunk-index", pos, f"points at byte {ci.chunk_start_offset}, not a Chunk record")
-                continue
-            said = (ci.message_start_time, ci.message_end_time, ci.chunk_length, ci.compressed_size)
-            if said != self.chunks[ci.chunk_start_offset]:
-                self.add("mcap-chunk-index", pos, f"disagrees with the chunk at byte {ci.chunk_start_offset} "
-                         f"(times {ci.message_start_time}..{ci.message_end_time}, length or size)")
-            for channel, offset in ci.message_index_offsets.items():
-                if self.message_indexes.get(offset) != channel:
-                    self.add("mcap-chunk-index", pos, f"byte {offset} is no MessageIndex of channel {channel}")
-        for pos in sorted(set(self.chunks) - {ci.chunk_start_offset for _p, ci in self.chunk_indexes}):
+        for pos in self.chunks.unindexed():
             self.add("mcap-chunk-index", pos, "chunk missing from the summary's chunk index")
         self.check_statistics(fpos)
         for (kind, _id), (pos, channel) in sorted(self.defs.items(), key=lambda kv: kv[1][0]):
@@ -369,6 +378,34 @@ class _Scan:
                 self.add("mcap-statistics", pos, f"channel {cid}: count {said}, the file holds {got} messages")
         if st.chunk_count != len(self.chunks):
             self.add("mcap-statistics", pos, f"chunk_count {st.chunk_count}, the file holds {len(self.chunks)}")
+
+
+class _Chunks:
+    """The data section's chunks in file order: offset, times, length, size, and whether an index named it."""
+
+    def __init__(self) -> None:
+        self.offsets = array("q")
+        self._fields = array("q")  # 4 per chunk: start time, end time, record length, compressed size
+        self._indexed = bytearray()
+
+    def __len__(self) -> int:
+        return len(self.offsets)
+
+    def add(self, pos: int, fields: tuple[int, int, int, int]) -> None:
+        self.offsets.append(pos)
+        self._fields.extend(fields)
+        self._indexed.append(0)
+
+    def index(self, pos: int) -> tuple[int, ...] | None:
+        """The chunk at byte ``pos`` (marked as indexed), else ``None``."""
+        k = bisect_left(self.offsets, pos)
+        if k == len(self.offsets) or self.offsets[k] != pos:
+            return None
+        self._indexed[k] = 1
+        return tuple(self._fields[4 * k : 4 * k + 4])
+
+    def unindexed(self) -> list[int]:
+        return [pos for pos, seen in zip(self.offsets, self._indexed, strict=True) if not seen]
 
 
 def check_mcap(dataset: Dataset) -> list[Finding]:
