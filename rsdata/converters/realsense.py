@@ -216,8 +216,7 @@ def messages(reader: AnyReader, conns: list[Any], path: Path, what: str) -> Iter
 
     A ROS1 bag is read chunk by chunk, each decompressed once (:mod:`rsdata.converters.ros1_chunks`).
     """
-    bag = ros1_chunks.chunked_reader(reader)
-    it: Iterator[tuple[Any, int, Any]] = ros1_chunks.messages(bag, conns) if bag is not None else reader.messages(connections=conns)
+    it = ros1_chunks.read(reader, conns)
     n = 0
     while True:
         try:

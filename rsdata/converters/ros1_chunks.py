@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import heapq
 import struct
+from collections import defaultdict
 from collections.abc import Collection, Iterator
 from typing import Any
 
@@ -28,6 +29,35 @@ from rsdata.converters.source import SourceFile
 
 _U32 = struct.Struct("<I")
 _MSGDATA, _CONNECTION = 2, 7
+
+
+class LeanIndexReader(Ros1Reader):
+    """rosbags' ROS1 reader without the per-message index in memory.
+
+    ``Reader.open`` keeps an ``IndexData`` for every message (~140 bytes each,
+    ~4 kB a librealsense frame with its metadata and IMU): memory that grows with
+    the recording. Reading chunk by chunk needs only the chunk infos, so the index
+    records are still read and checked by rosbags but only counted.
+    ``Reader.messages`` of this reader yields nothing: read it with :func:`messages`.
+    """
+
+    def open(self) -> None:
+        self._counts: dict[int, int] = {}
+        super().open()
+        self.connections = [Connection(*c[0:5], self._counts.get(c.id, 0), *c[6:]) for c in self.connections]
+
+    def read_index_data(self, pos: int, indexes: dict[int, list[Any]]) -> None:
+        scratch: dict[int, list[Any]] = defaultdict(list)
+        super().read_index_data(pos, scratch)  # rosbags' own parsing and checks of the record
+        for cid, entries in scratch.items():
+            indexes[cid]  # noqa: B018 - the connection has messages (a defaultdict entry)
+            self._counts[cid] = self._counts.get(cid, 0) + len(entries)
+
+
+def read(reader: Any, connections: Collection[Connection]) -> Iterator[tuple[Connection, int, Any]]:
+    """The messages of ``connections`` in time order: chunk by chunk for one ROS1 bag, else rosbags' own."""
+    bag = chunked_reader(reader)
+    return messages(bag, connections) if bag is not None else reader.messages(connections=connections)
 
 
 def chunked_reader(reader: Any) -> Ros1Reader | None:

@@ -127,6 +127,13 @@ class CachedTypesReader(AnyReader):
     checked against the connections' digests) for the first one serves the rest.
     """
 
+    def __init__(self, paths: Any, *, default_typestore: Any = None) -> None:
+        super().__init__(paths, default_typestore=default_typestore)
+        if not self.is2:  # ROS1 bags: read chunk by chunk, no per-message index kept
+            from rsdata.converters.ros1_chunks import LeanIndexReader
+
+            self.readers = [LeanIndexReader(x) for x in paths]
+
     def _open(self) -> None:
         assert self.stack is not None
         for reader in self.readers:
@@ -228,7 +235,7 @@ class SourceFile:
     def reader(self) -> AnyReader:
         """An open rosbags ``AnyReader`` over this file, created once and kept until :meth:`close`."""
         if self._reader is None:
-            reader = CachedTypesReader([self], default_typestore=get_typestore(Stores.ROS2_HUMBLE))  # type: ignore[list-item]
+            reader = CachedTypesReader([self], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
             reader.open()
             self._reader = reader
         return self._reader

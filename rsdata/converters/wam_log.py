@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from rsdata.converters import joint_times, profiles
+from rsdata.converters import joint_times, profiles, ros1_chunks
 from rsdata.converters.joint_times import TimeOptions
 from rsdata.converters.profiles import WamLogProfile
 from rsdata.converters.source import describe, source_file
@@ -289,7 +289,7 @@ def _read_bag(path: Path, prof: WamLogProfile) -> _Log:
         raise SourceError(f"choose a JointState topic with a profile 'topic' (found: "
                           f"{', '.join(topics) or 'none'})", path)
     msgs: list[tuple[int, Any]] = []
-    it = reader.messages([c for c in conns if c.topic == topic])
+    it = ros1_chunks.read(reader, [c for c in conns if c.topic == topic])
     while True:
         where = f"{topic} message {len(msgs)}"
         try:

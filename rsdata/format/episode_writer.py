@@ -64,8 +64,12 @@ class _StreamRows:
     keyframes: list[int] = field(default_factory=list)
 
 
-def _prefetch(frames: Iterator[Frame], depth: int = 64) -> Iterator[Frame]:
-    """Run the source iterator in a thread so decoding overlaps encoding and writing."""
+def _prefetch(frames: Iterator[Frame], depth: int = 16) -> Iterator[Frame]:
+    """Run the source iterator in a thread so decoding overlaps encoding and writing.
+
+    ``depth`` bounds the decoded frames in flight (~1 MB each at 640x480): 16 keep
+    the encoders fed (measured: as fast as 64) and peak memory low.
+    """
     box: queue.Queue[Any] = queue.Queue(maxsize=depth)
     done = object()
     stop = threading.Event()
@@ -456,7 +460,7 @@ class _ThreadedWriter(GroupedWriter):
     in the thread is raised by the next call (and by :meth:`finish`).
     """
 
-    def __init__(self, writer: McapWriter, chunk_size: int, depth: int = 128) -> None:
+    def __init__(self, writer: McapWriter, chunk_size: int, depth: int = 32) -> None:
         super().__init__(writer, chunk_size)
         self._box: queue.Queue[tuple[Callable[..., Any], dict[str, Any]] | None] = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None

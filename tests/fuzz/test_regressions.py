@@ -11,6 +11,7 @@ from __future__ import annotations
 import struct
 import subprocess
 import sys
+from collections import OrderedDict
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from rosbags.typesys.store import Typestore
 
 from rsdata.annotations.iit_v2c import parse_iit_v2c
 from rsdata.annotations.rs_rgbd import parse_rs_rgbd
-from rsdata.converters import registry
+from rsdata.converters import registry, source
 from rsdata.converters.source import hold
 from rsdata.errors import SourceError
 from rsdata.ingest import ingest
@@ -141,6 +142,7 @@ def test_typesys_different_definition(tmp_path: Path, monkeypatch: pytest.Monkey
         real_register(self, typs)
 
     monkeypatch.setattr(Typestore, "register", register)
+    monkeypatch.setattr(source, "_TYPESTORES", OrderedDict())  # no typestore built by an earlier test is reused
     err = refused(LIBREALSENSE_BAG)
     cause = err.__cause__  # rosbags' AnyReaderError, raised from the TypesysError
     assert isinstance(cause.__cause__ or cause.__context__, TypesysError) and err.where == "message definitions"
