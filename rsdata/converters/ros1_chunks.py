@@ -25,8 +25,6 @@ from typing import Any
 from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader as Ros1Reader
 
-from rsdata.converters.source import SourceFile
-
 _U32 = struct.Struct("<I")
 _MSGDATA, _CONNECTION = 2, 7
 
@@ -105,9 +103,9 @@ def _records(bag: Ros1Reader, info: Any, wanted: Collection[int], known: Collect
     pos = info.pos
     chunk = bag.chunks[pos]
     found = dict.fromkeys(wanted, 0)
-    source = getattr(bag, "path", None)
-    if isinstance(source, SourceFile):  # one pread, hashed on the way, no buffered copy
-        packed = source.pread(chunk.datapos, chunk.datasize)
+    pread = getattr(getattr(bag, "path", None), "pread", None)
+    if pread is not None:  # a SourceFile: one pread, hashed on the way, no buffered copy
+        packed = pread(chunk.datapos, chunk.datasize)
     else:
         assert bag.bio is not None
         bag.bio.seek(chunk.datapos)

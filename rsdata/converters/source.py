@@ -28,6 +28,7 @@ from typing import Any
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from rsdata.converters.ros1_chunks import LeanIndexReader
 from rsdata.errors import SourceError
 
 _BLOCK = 1 << 20
@@ -130,8 +131,6 @@ class CachedTypesReader(AnyReader):
     def __init__(self, paths: Any, *, default_typestore: Any = None) -> None:
         super().__init__(paths, default_typestore=default_typestore)
         if not self.is2:  # ROS1 bags: read chunk by chunk, no per-message index kept
-            from rsdata.converters.ros1_chunks import LeanIndexReader
-
             self.readers = [LeanIndexReader(x) for x in paths]
 
     def _open(self) -> None:
