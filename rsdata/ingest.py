@@ -208,8 +208,9 @@ def _write_one(
             recording.annotations_dir = labels_beside(path, recording.warnings)
         tmp = make_temp_dir(Path(dataset), episode)
         try:
-            row = EpisodeWriter(recording, tmp, options).write(progress=(lambda n: ticks.put((episode, n))) if ticks else None)
-            files = folder_files(tmp)
+            writer = EpisodeWriter(recording, tmp, options)
+            row = writer.write(progress=(lambda n: ticks.put((episode, n))) if ticks else None)
+            files = folder_files(tmp, writer.digests)  # the MCAP was hashed while it was written
             # hashed while it was read (the rest now); a folder's files are hashed on their own
             digest = held.sha256() if held is not None else source_sha256(registry.container(path))
         except BaseException:

@@ -24,7 +24,7 @@ import shutil
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
@@ -236,15 +236,20 @@ def collect_garbage(dataset: Path, manifest: Manifest) -> list[str]:
     return warnings
 
 
-def folder_files(folder: Path) -> dict[str, FileEntry]:
-    """Size and sha256 of each file of a finished episode folder, after an fsync."""
+def folder_files(folder: Path, known: Mapping[str, str] | None = None) -> dict[str, FileEntry]:
+    """Size and sha256 of each file of a finished episode folder, after an fsync.
+
+    ``known`` maps names to digests their writer computed while writing them (the
+    episode MCAP), so those files are not read back to hash them.
+    """
     files = {}
     for f in sorted(folder.iterdir()):
         if f.name == layout.MADE_MARKER:
             continue
         with f.open("rb") as handle:
             os.fsync(handle.fileno())
-        files[f.name] = FileEntry(bytes=f.stat().st_size, sha256=sha256_file(f))
+        digest = (known or {}).get(f.name) or sha256_file(f)
+        files[f.name] = FileEntry(bytes=f.stat().st_size, sha256=digest)
     return files
 
 

@@ -8,6 +8,7 @@ a thread pool encodes JPEG/PNG, libx264 runs its own threads for H.264.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import queue
 import threading
@@ -138,13 +139,15 @@ class EpisodeWriter:
         self.options = options
         self._specs = {s.name: s for s in recording.streams}
         self._rows: dict[str, _StreamRows] = {name: _StreamRows() for name in self._specs}
+        self.digests: dict[str, str] = {}  # file name -> sha256 of what was written, once written
 
     def write(self, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
         """Write the MCAP and the tables; return the episode row."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         workers = max(1, self.options.workers)
-        with (self.out_dir / MCAP).open("wb") as handle, \
+        with (self.out_dir / MCAP).open("wb") as file, \
                 ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rsdata-compress") as compress:
+            handle = _HashingFile(file)
             raw = ParallelChunkWriter(handle, pool=compress, depth=2 * workers, chunk_size=CHUNK_SIZE,
                                       compression=CompressionType.ZSTD)
             raw.start(profile=mcap_streams.PROFILE, library=f"rsdata {__version__}")
@@ -161,6 +164,7 @@ class EpisodeWriter:
                 writer.finish()
             finally:
                 writer.stop()
+        self.digests = {MCAP: handle.hexdigest()}
         frames = self._frames_table()
         pq.write_table(frames, self.out_dir / TABLE_FILES["frames"])
         if self.recording.joints is not None:
@@ -449,6 +453,29 @@ class SideStreams:
                 t = int(stamps[j])
                 self._writer.add_message(channel_id=channel, log_time=t, publish_time=t, sequence=j, data=payload(j))
             self._next[k] = max(i, end)
+
+
+class _HashingFile:
+    """A binary file being written front to back, hashed on the way (the MCAP writer only appends)."""
+
+    def __init__(self, file: Any) -> None:
+        self._file = file
+        self._hash = hashlib.sha256()
+        self._at = 0
+
+    def write(self, data: bytes) -> int:
+        self._hash.update(data)
+        self._at += len(data)
+        return int(self._file.write(data))
+
+    def tell(self) -> int:
+        return self._at
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def hexdigest(self) -> str:
+        return self._hash.hexdigest()
 
 
 class _ThreadedWriter(GroupedWriter):
