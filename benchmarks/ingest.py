@@ -38,6 +38,7 @@ import statistics
 import tempfile
 import time
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -143,6 +144,15 @@ def encode(colour: list[np.ndarray], depth: list[np.ndarray], codec: str) -> Tim
     return timer
 
 
+def encode_threads(colour: list[np.ndarray], depth: list[np.ndarray], codec: str, workers: int) -> Timer:
+    """``encode`` of the frames split into ``workers`` parts, each on its own thread (OpenCV and zstd release
+    the GIL): what this machine's cores give the floor's encode work when it runs in parallel (context only)."""
+    parts = [(colour[k::workers], depth[k::workers]) for k in range(workers)]
+    with Timer() as timer, ThreadPoolExecutor(workers) as pool:
+        list(pool.map(lambda part: encode(part[0], part[1], codec), parts))
+    return timer
+
+
 def png_dump_bytes(spec: BagSpec, root: Path, sample: int = 20) -> float:
     """Mean bytes per frame of the RS-RGBD PNG-dump layout, measured on ``sample`` frames."""
     root.mkdir()
@@ -197,17 +207,22 @@ def main() -> None:
         png_dump = png_dump_bytes(spec, work / "pngdump")
         rounds: list[dict[str, dict[str, float]]] = []
         out: dict[str, Path] = {}
+        warm = work / "warm"  # the first ingest in a process imports pandas, pyarrow.compute, ...: not timed
+        ingest([bag], warm, WriteOptions(codec=codec_list[0]), workers=args.workers)
+        shutil.rmtree(warm)
         for _ in range(args.repeat):
             read_t, colour, depth = read_bag(bag)
             row: dict[str, dict[str, float]] = {"read": {"wall": read_t.wall, "cpu": read_t.cpu}}
             for codec in codec_list:
                 enc_t = encode(colour, depth, codec)
+                par_t = encode_threads(colour, depth, codec, args.workers) if codec != "h264" else enc_t
                 shutil.rmtree(work / f"ds-{codec}", ignore_errors=True)
                 with Timer() as ing:
                     report = ingest([bag], work / f"ds-{codec}", WriteOptions(codec=codec), workers=args.workers)
                 assert not report.failed, report.failed
                 out[codec] = work / f"ds-{codec}"
                 row[codec] = {"enc_wall": enc_t.wall, "enc_cpu": enc_t.cpu, "wall": ing.wall, "cpu": ing.cpu,
+                              "par_wall": par_t.wall,
                               "floor_wall": floor(read_t.wall, enc_t.wall, args.workers),
                               "floor_cpu": floor(read_t.cpu, enc_t.cpu, args.workers)}
             del colour, depth
@@ -238,6 +253,10 @@ def main() -> None:
                 print(f"warning: {codec} ingest beat its floor in {len(beaten)} round(s): the floor is wrong, fix it")
         print()
         print("ratio = ingest wall s / floor wall s (median of rounds); CPU/work = ingest CPU s / (read + encode) CPU s")
+        for codec in (c for c in codec_list if c != "h264"):
+            scale = med(codec, "enc_wall") / med(codec, "par_wall")
+            print(f"context, {codec}: the floor's encode on {args.workers} threads takes {med(codec, 'par_wall'):.2f} s, "
+                  f"{scale:.2f}x faster than on one (the floor assumes {args.workers:.2f}x)")
     finally:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -302,9 +302,32 @@ def _check_dir(value: str, episode: str, revision: int, where: str, path: Path) 
         )
 
 
+def manifest_text(manifest: Manifest) -> str:
+    """The manifest as JSON: the top-level keys indented, one episode a line.
+
+    ``json.dumps(..., indent=2)`` of the whole manifest runs json's pure-Python
+    encoder over every file entry of every episode, at each commit: for a dataset
+    of thousands of episodes that is most of a commit. Each episode is dumped by
+    the C encoder from plain dicts instead; the JSON read back is the same.
+    """
+    top = {f: getattr(manifest, f) for f in ("format", "format_version", "creator", "created", "updated")}
+    lines = [json.dumps(_plain(e), ensure_ascii=False) for e in manifest.episodes]
+    episodes = "[\n    " + ",\n    ".join(lines) + "\n  ]" if lines else "[]"
+    splits = json.dumps(manifest.splits, indent=2, ensure_ascii=False).replace("\n", "\n  ")
+    head = json.dumps(top, indent=2, ensure_ascii=False)[:-2]
+    return f'{head},\n  "episodes": {episodes},\n  "splits": {splits}\n}}\n'
+
+
+def _plain(entry: EpisodeEntry) -> dict[str, Any]:
+    """``dataclasses.asdict`` of an entry without its deep copies (the values are JSON-ready already)."""
+    out = {f: getattr(entry, f) for f in _EPISODE_FIELDS}
+    out["files"] = {name: {"bytes": f.bytes, "sha256": f.sha256} for name, f in entry.files.items()}
+    return out
+
+
 def write_manifest(dataset: Path, manifest: Manifest) -> None:
     """Atomically replace the manifest of ``dataset``."""
     manifest.updated = datetime.now(UTC).isoformat(timespec="seconds")
     manifest.creator = f"rsdata {__version__}"
-    text = json.dumps(asdict(manifest), indent=2, sort_keys=False) + "\n"
+    text = manifest_text(manifest)
     atomic_write(dataset / MANIFEST, text)  # a unique temporary name: a planted link is never written through
