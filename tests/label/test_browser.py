@@ -34,7 +34,12 @@ def until(page: Any, expression: str, arg: Any = None, timeout: float = 15.0) ->
     """Poll ``expression`` (a JS function of ``arg``) until it is truthy; the page's CSP forbids wait_for_function's eval."""
     deadline = time.monotonic() + timeout
     while not page.evaluate(expression, arg):
-        assert time.monotonic() < deadline, f"timed out waiting for {expression}"
+        if time.monotonic() >= deadline:  # what the page showed, so a failure in CI can be read
+            seen = page.evaluate("() => [document.querySelector('#status')?.textContent, "
+                                 "document.querySelector('#findings')?.innerText, "
+                                 "document.querySelector('#sel-text')?.value]")
+            raise AssertionError(f"timed out waiting for {expression}; status, findings, label box: {seen}; "
+                                 f"page errors: {getattr(page, 'errors', None)}")
         time.sleep(0.05)
 
 
@@ -122,7 +127,8 @@ def test_label_an_unlabelled_episode_end_to_end(browser: Any, dataset: Path, ser
     assert "did you mean `plastic_bottle`?" in finding.inner_text()
     assert page.locator(".seg.has-error").count() == 1
     shot(page, "label-finding.png")
-    finding.locator("button.fix").click()
+    # dispatched on the button itself: a findings list re-rendered under a pointer click cannot move it elsewhere
+    finding.locator("button.fix").dispatch_event("click")
     until(page, "() => !document.querySelector('#findings li.error')")
     assert command_track(page).locator(".seg").first.inner_text() == "wam grasp plastic_bottle"
 
@@ -292,3 +298,4 @@ def test_timeline_editing_with_mouse_and_keyboard_refuses_overlaps_and_undoes(br
     page.keyboard.press("]")
     assert spans(page) == [(5, 17), (31, 45)]
     assert page.errors == []
+

@@ -521,10 +521,13 @@ function scheduleCheck(delay = 250) {
   state.checkTimer = setTimeout(runCheck, delay);
 }
 
+let checkSeq = 0;
 async function runCheck() {
   if (!state.ep) return;
+  const seq = ++checkSeq;
   const segments = state.segments.filter((s) => s.text);
   const {ok, data} = await api(`api/episodes/${encodeURIComponent(state.ep.id)}/check`, {method: "POST", body: {segments}});
+  if (seq !== checkSeq) return;  // a newer check was sent: this answer is about segments that have changed since
   if (!ok) { status(data.error || "the check failed", "error"); return; }
   state.findings = data.findings;
   const list = $("#findings");
