@@ -87,7 +87,9 @@ def type_with_completion(page: Any, typed: list[str], finish: str = "") -> None:
     for piece in typed:
         before = text.input_value()
         page.keyboard.type(piece)
-        page.wait_for_selector("#complete:not([hidden]) li.active")
+        # the list offered for this piece, not one still showing from the piece before (the answer is async)
+        until(page, "(p) => { const li = document.querySelector('#complete:not([hidden]) li.active'); "
+              "return li !== null && li.textContent.startsWith(p); }", piece)
         page.keyboard.press("Tab")
         until(page, "(b) => document.querySelector('#sel-text').value !== b && "
               "document.querySelector('#sel-text').value.endsWith(' ')", before + piece)

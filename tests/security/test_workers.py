@@ -166,7 +166,7 @@ def test_episodes_written_before_a_signal_are_committed_not_left_in_temp_folders
     """A signal during the first commit: the episode another worker finished meanwhile is still committed."""
     small = [write_realsense_bag(tmp_path / f"small{i}.bag", BagSpec(frames=4, width=64, height=48, seed=i))
              for i in range(2)]
-    big = write_realsense_bag(tmp_path / "big.bag", BagSpec(frames=150, width=320, height=240, seed=9))
+    big = write_realsense_bag(tmp_path / "big.bag", BagSpec(frames=300, width=320, height=240, seed=9))
     finished: list[dict[str, Any]] = []
     both_small_done = threading.Event()
     real_set_result = Future.set_result
@@ -178,8 +178,11 @@ def test_episodes_written_before_a_signal_are_committed_not_left_in_temp_folders
                 both_small_done.set()
         real_set_result(self, result)
 
+    signalled: list[bool] = []
+
     def at_step(name: str) -> None:
-        if name == "renamed" and not both_small_done.is_set():
+        if name == "renamed" and not signalled:  # the first commit, however soon the second small episode is written
+            signalled.append(True)
             assert both_small_done.wait(DEADLINE_S * 4), "the second small episode was never written"
             os.kill(os.getpid(), signal.SIGINT)  # ^C while the first episode commits
 
