@@ -69,7 +69,7 @@ def wait_until(condition: Any, what: str) -> Any:
 
 def sources(folder: Path, n: int = 4) -> list[Path]:
     """Bags big enough that each takes a worker a while to write."""
-    return [write_realsense_bag(folder / f"take{i}.bag", BagSpec(frames=90, width=320, height=240, seed=i))
+    return [write_realsense_bag(folder / f"take{i}.bag", BagSpec(frames=240, width=320, height=240, seed=i))
             for i in range(n)]
 
 
