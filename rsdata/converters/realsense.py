@@ -197,9 +197,13 @@ class Scan:
 
     def add_meta(self, stream: str, bag_ns: int, pairs: dict[str, str], where: str) -> None:
         """Keep one sample's metadata; its times must be finite numbers."""
+        self.meta.setdefault((stream, bag_ns), {}).update(self.checked(pairs, where))
+
+    def checked(self, pairs: dict[str, str], where: str) -> dict[str, str]:
+        """``pairs`` of one metadata message, once its wall-clock and device times are finite numbers."""
         for key in (self.profile.wall_clock_ms, self.profile.device_clock_ms):
             ms_to_ns(pairs.get(key), self.path, where)
-        self.meta.setdefault((stream, bag_ns), {}).update(pairs)
+        return pairs
 
 
 def reader_for(path: Path | SourceFile) -> AnyReader:
@@ -427,10 +431,7 @@ def _frames(
             stamp = int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
             sample.imu.append((topic.stream, stamp, (vec.x, vec.y, vec.z)))
         else:
-            pairs = gen.pairs(msg)
-            for key in (scan.profile.wall_clock_ms, scan.profile.device_clock_ms):
-                ms_to_ns(pairs.get(key), scan.path, where)
-            sample.meta.setdefault(topic.stream, {}).update(pairs)
+            sample.meta.setdefault(topic.stream, {}).update(scan.checked(gen.pairs(msg), where))
     yield from _complete(sample, scan, clock, heap, imu)
     while heap:
         yield heapq.heappop(heap)[2]
