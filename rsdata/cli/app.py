@@ -7,6 +7,8 @@ import their heavy libraries inside the command, so ``--help`` stays fast.
 
 from __future__ import annotations
 
+import os
+
 import typer
 
 from rsdata import __version__
@@ -68,6 +70,17 @@ for _command in (ingest, info, attach, annotate, validate, vocab, splits, clips,
     _command.register(app)
 
 
+ARROW_POOL_VARIABLE = "ARROW_DEFAULT_MEMORY_POOL"
+
+
 def main() -> None:
-    """Entry point (``rsdata``)."""
+    """Entry point (``rsdata``).
+
+    Arrow's allocator is the system's unless the user chose one: pyarrow's
+    default, mimalloc, keeps pages that Parquet reads freed, so a command's
+    peak memory grew with the episode's length (docs/benchmarks.md, Scale).
+    Set before pyarrow is imported (the commands import it lazily), and
+    inherited by ingest's worker processes.
+    """
+    os.environ.setdefault(ARROW_POOL_VARIABLE, "system")
     app()

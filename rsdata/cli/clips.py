@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -50,39 +52,50 @@ def clips_command(
             dataset, split, sampler, skip_damaged=skip_damaged, length=clip_len, stride=stride, skip=skip, seed=seed,
             gap_policy=gap_policy, keep_unlabelled=unlabelled,
         )
-    from rsdata.dataset import Dataset
-    from rsdata.dataset.segments import frame_numbers, primary_stream
-
-    ds, counters = Dataset(dataset), {}
-    for name in {c.episode for c in clips}:  # frame_index -> the source's frame number, as labels use
-        rows_ = ds.episode(name).stream_frames(primary_stream(ds.episode(name)))
-        counters[name] = dict(zip(rows_["frame_index"].astype(int), frame_numbers(rows_).tolist(), strict=True))
-    rows = [
-        {
-            "episode": c.episode,
-            "frames": c.positions.tolist(),
-            "frame_numbers": [counters[c.episode].get(p, -1) if p >= 0 else -1 for p in c.positions.tolist()],
-            "timestamps": c.timestamps.tolist(),
-            "label": c.label,
-            "padded": c.padded.tolist() if c.padded.any() else [],
-            "after_drop": bool(c.has_gap),
-        }
-        for c in clips
-    ]
-    if as_json:
-        typer.echo(json.dumps(rows))
+    rows = _rows(dataset, clips)
+    if as_json:  # one clip at a time: the printed list is not held in memory
+        typer.echo("[", nl=False)
+        for n, row in enumerate(rows):
+            typer.echo(("," if n else "") + json.dumps(row), nl=False)
+        typer.echo("]")
         return
     from rich.table import Table
 
     from rsdata.cli.common import make_console, user
 
-    table = Table("episode", "frames", "label", title=f"{len(rows)} clips")
-    for r in rows[:50]:
+    shown, total = [], 0
+    for total, r in enumerate(rows, 1):
+        if total <= 50:
+            shown.append(r)
+    table = Table("episode", "frames", "label", title=f"{total} clips")
+    for r in shown:
         frames = [f for f in r["frames"] if f >= 0]
         table.add_row(user(r["episode"]), f"{frames[0]}..{frames[-1]} ({len(r['frames'])})", user(r["label"] or "-"))
     make_console().print(table)
-    if len(rows) > 50:
-        typer.echo(f"… {len(rows) - 50} more (--json lists all)")
-    if not rows:
+    if total > 50:
+        typer.echo(f"… {total - 50} more (--json lists all)")
+    if not total:
         typer.echo(f"no clips: episodes shorter than {clip_len} frames, clips over dropped frames (--gaps pad or allow), "
                    "or unlabelled frames (--unlabelled) leave none")
+
+
+def _rows(dataset: Path, clips: list[Any]) -> Iterator[dict[str, Any]]:
+    """The printed form of each clip; frame numbers (as labels use them) are looked up one episode at a time."""
+    from rsdata.dataset import Dataset
+    from rsdata.dataset.segments import frame_numbers, primary_stream
+
+    ds, name, counters = Dataset(dataset), None, {}
+    for c in clips:
+        if c.episode != name:  # clips come episode by episode
+            name = c.episode
+            rows_ = ds.episode(name).stream_frames(primary_stream(ds.episode(name)))
+            counters = dict(zip(rows_["frame_index"].astype(int), frame_numbers(rows_).tolist(), strict=True))
+        yield {
+            "episode": c.episode,
+            "frames": c.positions.tolist(),
+            "frame_numbers": [counters.get(p, -1) if p >= 0 else -1 for p in c.positions.tolist()],
+            "timestamps": c.timestamps.tolist(),
+            "label": c.label,
+            "padded": c.padded.tolist() if c.padded.any() else [],
+            "after_drop": bool(c.has_gap),
+        }

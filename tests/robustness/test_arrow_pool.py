@@ -1,0 +1,48 @@
+"""The CLI runs Arrow on the system allocator unless the user chose one.
+
+pyarrow's default pool (mimalloc in its wheels) kept the pages that Parquet
+reads freed, so `rsdata validate` and `rsdata clips` grew with the episode's
+length (docs/benchmarks.md, Scale). The pool is picked when pyarrow is
+imported, so each case runs in a fresh interpreter.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+PROBE = """
+import rsdata.cli.app as cli
+def report():
+    import pyarrow as pa
+    print(pa.default_memory_pool().backend_name)
+cli.app = report
+cli.main()
+"""
+
+
+def backend(env_value: str | None) -> str:
+    env = {k: v for k, v in os.environ.items() if k != "ARROW_DEFAULT_MEMORY_POOL"}
+    if env_value is not None:
+        env["ARROW_DEFAULT_MEMORY_POOL"] = env_value
+    done = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, check=True)
+    return done.stdout.strip()
+
+
+def test_the_cli_picks_the_system_allocator_by_default() -> None:
+    assert backend(None) == "system"
+
+
+@pytest.mark.parametrize("chosen", ["jemalloc", "mimalloc"])
+def test_an_allocator_the_user_chose_is_kept(chosen: str) -> None:
+    import pyarrow as pa
+
+    available = {"jemalloc": pa.jemalloc_memory_pool, "mimalloc": pa.mimalloc_memory_pool}[chosen]
+    try:
+        available()
+    except NotImplementedError:
+        pytest.skip(f"this pyarrow build has no {chosen}")
+    assert backend(chosen) == chosen
