@@ -7,7 +7,9 @@ sensor noise) and measures, in one process on this machine:
 
 - read: reading and decompressing every chunk of the bag once, then
   deserialising every message with rosbags, on one core (the least any reader of
-  the bag does; rosbags' own ``Reader.messages`` decompresses chunks again);
+  the bag does; rosbags' own ``Reader.messages`` decompresses chunks again), IMU
+  and KeyValue messages with the struct parser ingest uses for them
+  (``rsdata.converters.ros1_plain``, faster than rosbags');
 - encode: encoding the same frames once, serially on one thread, with the same
   codec settings ingest uses: colour JPEG q90 / PNG level 1 (OpenCV, RGB->BGR
   included) or libx264 (its own threads, CPU time), and the MCAP chunk
@@ -48,6 +50,7 @@ import zstandard
 from rosbags.rosbag1 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from rsdata.converters import ros1_plain
 from rsdata.dataset import Dataset
 from rsdata.format.codecs import DEFAULT_JPEG_QUALITY, H264Encoder, encode_still
 from rsdata.format.episode_writer import CHUNK_SIZE, WriteOptions
@@ -57,6 +60,7 @@ from rsdata.samples.realsense_bag import BagSpec, frame_pixels, write_realsense_
 GOAL_RATIO = 1.25
 GOAL_DISK = 5.0
 CODECS = ("jpeg", "h264", "png")
+PLAIN = {ros1_plain.IMU_MD5: ros1_plain.imu, ros1_plain.KEY_VALUE_MD5: ros1_plain.key_value}
 
 
 class Timer:
@@ -75,15 +79,15 @@ def read_bag(bag: Path) -> tuple[Timer, list[np.ndarray], list[np.ndarray]]:
 
     The least any reader does: every chunk read and decompressed once (rosbags'
     chunk table and decompressor), then every message deserialised once (rosbags'
-    typestore). ``Reader.messages`` itself decompresses a chunk again whenever
+    typestore; IMU and KeyValue by ingest's struct parser). ``Reader.messages`` itself decompresses a chunk again whenever
     equal-time messages straddle a chunk boundary (five times a chunk here), so the
     raw messages are gathered untimed and only their deserialisation is timed.
     """
     colour, depth = [], []
     with Reader(bag) as reader:
         ts = _typestore(tuple((c.msgtype, c.msgdef.data) for c in reader.connections))
-        raws = [(conn.msgtype, raw) for conn, _t, raw in reader.messages()]
-        for msgtype, raw in {t: r for t, r in raws}.items():  # rosbags compiles a deserialiser on first use
+        raws = [(conn.msgtype, PLAIN.get(conn.digest), raw) for conn, _t, raw in reader.messages()]
+        for msgtype, raw in {t: r for t, _p, r in raws}.items():  # rosbags compiles a deserialiser on first use
             ts.deserialize_ros1(raw, msgtype)
         chunks = [reader.chunks[info.pos] for info in sorted(reader.chunk_infos, key=lambda i: i.pos)]
         with bag.open("rb") as handle, Timer() as unpack:
@@ -91,7 +95,10 @@ def read_bag(bag: Path) -> tuple[Timer, list[np.ndarray], list[np.ndarray]]:
                 handle.seek(chunk.datapos)
                 chunk.decompressor(handle.read(chunk.datasize))
         with Timer() as deser:
-            for msgtype, raw in raws:
+            for msgtype, plain, raw in raws:
+                if plain is not None:  # IMU and KeyValue: the struct parse ingest uses, faster than rosbags'
+                    plain(raw)
+                    continue
                 msg = ts.deserialize_ros1(raw, msgtype)
                 if msgtype == "sensor_msgs/msg/Image":
                     (depth if msg.encoding == "mono16" else colour).append(msg.data)
@@ -231,7 +238,7 @@ def main() -> None:
         def med(key: str, field: str) -> float:
             return statistics.median(r[key][field] for r in rounds)
 
-        print(f"read once (chunks decompressed once) + rosbags deserialise (1 core): {med('read', 'wall'):.2f} s wall, {med('read', 'cpu'):.2f} s CPU")
+        print(f"read once (chunks decompressed once) + deserialise (rosbags; IMU, KeyValue: struct) (1 core): {med('read', 'wall'):.2f} s wall, {med('read', 'cpu'):.2f} s CPU")
         print(f"PNG-dump layout: {png_dump / 1e6:.2f} MB/frame; raw frame {raw_frame / 1e6:.2f} MB")
         print()
         print(f"{'codec':6} {'encode s':>8} {'floor s':>8} {'ingest s':>9} {'ratio':>6} {'goal':>6} "

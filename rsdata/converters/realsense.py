@@ -38,7 +38,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from rsdata.converters import profiles, ros1_chunks
+from rsdata.converters import profiles, ros1_chunks, ros1_plain
 from rsdata.converters.profiles import RealSenseProfile
 from rsdata.converters.source import CachedTypesReader, SourceFile, describe, source_file
 from rsdata.errors import RsdataError, SourceError
@@ -425,17 +425,41 @@ def _frames(
             continue
         k = counts[conn.topic] = counts.get(conn.topic, -1) + 1
         where = f"{conn.topic} message {k}"
-        msg = deserialize(reader, raw, conn.msgtype, scan.path, where)
         if topic.leaf == "imu/data":
-            vec = msg.linear_acceleration if topic.kind == "accel" else msg.angular_velocity
-            stamp = int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec)
-            sample.imu.append((topic.stream, stamp, (vec.x, vec.y, vec.z)))
+            stamp, xyz = _imu_reading(reader, conn, raw, topic.kind, scan.path, where)
+            sample.imu.append((topic.stream, stamp, xyz))
         else:
-            sample.meta.setdefault(topic.stream, {}).update(scan.checked(gen.pairs(msg), where))
+            sample.meta.setdefault(topic.stream, {}).update(scan.checked(_pairs(reader, conn, raw, gen, scan.path, where), where))
     yield from _complete(sample, scan, clock, heap, imu)
     while heap:
         yield heapq.heappop(heap)[2]
     recording.imu = imu.samples()
+
+
+def _imu_reading(
+    reader: AnyReader, conn: Any, raw: bytes, kind: str, path: Path, where: str
+) -> tuple[int, tuple[float, float, float]]:
+    """Header stamp (ns) and the accel or gyro vector of one IMU message (struct-parsed when the layout is ROS1's)."""
+    if conn.digest == ros1_plain.IMU_MD5:
+        try:
+            stamp, angular, linear = ros1_plain.imu(raw)
+        except ValueError as exc:
+            raise SourceError(f"cannot read {conn.msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
+        return stamp, linear if kind == "accel" else angular
+    msg = deserialize(reader, raw, conn.msgtype, path, where)
+    vec = msg.linear_acceleration if kind == "accel" else msg.angular_velocity
+    return int(msg.header.stamp.sec) * 10**9 + int(msg.header.stamp.nanosec), (vec.x, vec.y, vec.z)
+
+
+def _pairs(reader: AnyReader, conn: Any, raw: bytes, gen: Generation, path: Path, where: str) -> dict[str, str]:
+    """``key -> value`` of one metadata message (struct-parsed when it is a ROS1 KeyValue)."""
+    if conn.digest == ros1_plain.KEY_VALUE_MD5:
+        try:
+            key, value = ros1_plain.key_value(raw)
+        except ValueError as exc:
+            raise SourceError(f"cannot read {conn.msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
+        return {key: value}
+    return gen.pairs(deserialize(reader, raw, conn.msgtype, path, where))
 
 
 def _complete(sample: _Sample, scan: Scan, clock: Clock, heap: list[tuple[int, int, Frame]], imu: _ImuGather) -> Iterator[Frame]:

@@ -103,16 +103,19 @@ def _records(bag: Ros1Reader, info: Any, wanted: Collection[int], known: Collect
     pos = info.pos
     chunk = bag.chunks[pos]
     found = dict.fromkeys(wanted, 0)
-    pread = getattr(getattr(bag, "path", None), "pread", None)
-    if pread is not None:  # a SourceFile: one pread, hashed on the way, no buffered copy
-        packed = pread(chunk.datapos, chunk.datasize)
+    unpacked = getattr(getattr(bag, "path", None), "unpacked", None)
+
+    def unpack(packed: bytes) -> bytes:
+        if len(packed) != chunk.datasize:
+            raise ValueError(f"chunk at byte {pos} is cut short: {len(packed)} of {chunk.datasize} bytes")
+        return chunk.decompressor(packed)
+
+    if unpacked is not None:  # a SourceFile: one pread, hashed on the way; its last chunks kept
+        data = memoryview(unpacked(chunk.datapos, chunk.datasize, unpack))
     else:
         assert bag.bio is not None
         bag.bio.seek(chunk.datapos)
-        packed = bag.bio.read(chunk.datasize)
-    if len(packed) != chunk.datasize:
-        raise ValueError(f"chunk at byte {pos} is cut short: {len(packed)} of {chunk.datasize} bytes")
-    data = memoryview(chunk.decompressor(packed))
+        data = memoryview(unpack(bag.bio.read(chunk.datasize)))
     off, end = 0, len(data)
     while off < end:
         head_len = _length(data, off, pos)

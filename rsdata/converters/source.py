@@ -20,7 +20,7 @@ import stat
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,7 @@ from rsdata.errors import SourceError
 
 _BLOCK = 1 << 20
 _GAP = 1 << 20  # the longest gap before a read that hashing while reading fills in
+_KEEP_CHUNKS, _KEEP_BYTES = 4, 32 << 20  # unpacked chunks a source keeps (see SourceFile.unpacked)
 _HELD: dict[Path, SourceFile] = {}
 _SPECIAL = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"), (stat.S_ISFIFO, "FIFO"),
             (stat.S_ISSOCK, "socket"))
@@ -170,6 +171,8 @@ class SourceFile:
         self._hashed = 0  # the content hash covers bytes [0, _hashed)
         self._lock = threading.Lock()
         self._reader: AnyReader | None = None
+        self._unpacked: OrderedDict[tuple[int, int], bytes] = OrderedDict()
+        self._unpacked_bytes = 0
 
     def fileno(self) -> int:
         """The one descriptor, opened on first use."""
@@ -197,6 +200,31 @@ class SourceFile:
         """``size`` bytes at ``offset`` (fewer at the end of the file), hashed on the way when they continue the hash."""
         data = os.pread(self.fileno(), max(0, min(size, self._size - offset)), offset)
         self.saw(offset, data)
+        return data
+
+    def unpacked(self, offset: int, size: int, unpack: Callable[[bytes], bytes]) -> bytes:
+        """``unpack`` of the ``size`` bytes at ``offset``; the last few results are kept.
+
+        Opening a bag reads its first chunks for the static topics and each
+        stream's first metadata, and the frame pass reads them again: for a short
+        recording that was every chunk decompressed twice or three times. At most
+        ``_KEEP_CHUNKS`` results and ``_KEEP_BYTES`` bytes are kept, until :meth:`close`.
+        """
+        key = (offset, size)
+        with self._lock:
+            kept = self._unpacked.get(key)
+            if kept is not None:
+                self._unpacked.move_to_end(key)
+                return kept
+        data = unpack(self.pread(offset, size))
+        if len(data) > _KEEP_BYTES:
+            return data
+        with self._lock:
+            if key not in self._unpacked:
+                self._unpacked[key] = data
+                self._unpacked_bytes += len(data)
+            while len(self._unpacked) > _KEEP_CHUNKS or self._unpacked_bytes > _KEEP_BYTES:
+                self._unpacked_bytes -= len(self._unpacked.popitem(last=False)[1])
         return data
 
     def saw(self, offset: int, data: bytes) -> None:
@@ -242,6 +270,9 @@ class SourceFile:
     def close(self) -> None:
         """Close the reader and the descriptor; a later use opens the file again."""
         reader, self._reader = self._reader, None
+        with self._lock:
+            self._unpacked.clear()
+            self._unpacked_bytes = 0
         if reader is not None:
             reader.close()
         if self._close is not None:

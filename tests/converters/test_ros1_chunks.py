@@ -92,3 +92,27 @@ def test_reading_through_the_source_file_hashes_it_on_the_way(tmp_path: Path) ->
     chunk_messages(source)
     assert source._hashed > 0.9 * bag.stat().st_size  # the chunk reads carried the hash most of the way
     assert source.sha256() == hashlib.sha256(bag.read_bytes()).hexdigest()
+
+
+def test_opening_a_recording_and_reading_its_frames_decompresses_each_chunk_once(tmp_path: Path) -> None:
+    """Opening reads the first chunks (static topics, each stream's first metadata); the frame pass reuses them."""
+    from rsdata.converters import registry
+    from rsdata.converters.source import hold
+
+    bag = write_realsense_bag(tmp_path / "rs.bag", BagSpec(frames=12, compression="lz4", imu=True))
+    calls: dict[int, int] = {}
+    with hold(bag) as held:
+        assert held is not None
+        ros1 = ros1_chunks.chunked_reader(held.reader())
+        assert ros1 is not None
+        for pos, chunk in list(ros1.chunks.items()):
+            def counted(data: bytes, inner=chunk.decompressor, pos=pos) -> bytes:
+                calls[pos] = calls.get(pos, 0) + 1
+                return inner(data)
+            ros1.chunks[pos] = chunk._replace(decompressor=counted)
+        recording = registry.open_recording(bag)
+        assert calls  # opening read some chunks already
+        frames = list(recording.frames())
+        chunks = list(ros1.chunks)
+    assert len(frames) == 24
+    assert calls == dict.fromkeys(chunks, 1)
