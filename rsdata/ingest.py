@@ -261,7 +261,7 @@ def _file_entry(path: Path) -> FileEntry:
     return FileEntry(bytes=path.stat().st_size, sha256=sha256_file(path))
 
 
-def _staged(dataset: Path, episode: str, tmp: Path) -> Any:
+def _staged(dataset: Path, episode: str, tmp: Path, manifest: Manifest) -> Any:
     """The episode being written in ``tmp``, opened for reading like a committed one (its tables hashed as read)."""
     from rsdata.dataset import Dataset, Episode
 
@@ -271,13 +271,13 @@ def _staged(dataset: Path, episode: str, tmp: Path) -> Any:
         if f.is_file()
     }
     entry = EpisodeEntry(episode, f"{layout.EPISODES}/{tmp.name}", 0, "", "", 0, 0, "", {}, files)
-    return Episode(Dataset(dataset), entry)
+    return Episode(Dataset(dataset, manifest), entry)
 
 
 Completion = tuple[dict[str, Any], set[str], list[str]]  # extra manifest options, rewritten files, notes
 
 
-def _complete(dataset: Path, episode: str, tmp: Path, done: dict[str, Any], previous: EpisodeEntry | None) -> Completion:
+def _complete(dataset: Path, episode: str, tmp: Path, done: dict[str, Any], manifest: Manifest) -> Completion:
     """Finish a written episode in its temporary folder, before its one commit (the lock is held).
 
     The joint log attached to the previous revision and the previous labels come
@@ -288,15 +288,16 @@ def _complete(dataset: Path, episode: str, tmp: Path, done: dict[str, Any], prev
     """
     from rsdata.dataset import Dataset, Episode
 
-    old = Episode(Dataset(dataset), previous) if previous is not None else None
-    extra, rewritten, notes = _reattach(dataset, episode, tmp, old) if old is not None else ({}, set(), [])
+    previous = manifest.get(episode)
+    old = Episode(Dataset(dataset, manifest), previous) if previous is not None else None
+    extra, rewritten, notes = _reattach(dataset, episode, tmp, old, manifest) if old is not None else ({}, set(), [])
     step("joints-applied")
-    labels = _label(dataset, episode, tmp, done["annotations_dir"], old, done.get("labels", ()))
+    labels = _label(dataset, episode, tmp, manifest, done["annotations_dir"], old, done.get("labels", ()))
     step("labels-applied")
     return extra | labels[0], rewritten | labels[1], notes + labels[2]
 
 
-def _reattach(dataset: Path, episode: str, tmp: Path, old: Any) -> Completion:
+def _reattach(dataset: Path, episode: str, tmp: Path, old: Any, manifest: Manifest) -> Completion:
     """Attach again, from the dataset's copy, the joint log the previous revision had."""
     from rsdata.converters.joint_attach import ATTACHED, stored_joints, write_joints
 
@@ -308,7 +309,7 @@ def _reattach(dataset: Path, episode: str, tmp: Path, old: Any) -> Completion:
         return {}, set(), ["the previous revision holds no copy of its attached joint log: attach it again"]
     name = Path(str(record.get("source", "joint log")))  # a name for messages only: never opened
     try:
-        shift, summary = write_joints(_staged(dataset, episode, tmp), tmp, joints, name, [])
+        shift, summary = write_joints(_staged(dataset, episode, tmp, manifest), tmp, joints, name, [])
     except RsdataError as exc:
         return {}, set(), [f"the joint log attached before could not be attached again: {exc}"]
     rewritten = {layout.MCAP, layout.TABLE_FILES["joints"], layout.TABLE_FILES["episode"]}
@@ -316,7 +317,8 @@ def _reattach(dataset: Path, episode: str, tmp: Path, old: Any) -> Completion:
 
 
 def _label(
-    dataset: Path, episode: str, tmp: Path, annotations_dir: str | None, old: Any, own: Sequence[Any] = ()
+    dataset: Path, episode: str, tmp: Path, manifest: Manifest, annotations_dir: str | None, old: Any,
+    own: Sequence[Any] = (),
 ) -> Completion:
     """Give the new revision the previous revision's labels, updated from the labels folder beside the source.
 
@@ -348,7 +350,7 @@ def _label(
     if not segments:
         return {}, set(), notes
     try:
-        result = write_labels(_staged(dataset, episode, tmp), tmp, segments)
+        result = write_labels(_staged(dataset, episode, tmp, manifest), tmp, segments)
     except RsdataError as exc:
         if previous:
             raise DatasetError(
@@ -469,7 +471,7 @@ def _land(
     tmp = Path(outcome["tmp"])
     try:
         step("episode-written")
-        extra, rewritten, notes = _complete(out, episode, tmp, outcome, manifest.get(episode))
+        extra, rewritten, notes = _complete(out, episode, tmp, outcome, manifest)
         _commit(out, manifest, episode, path, outcome, options, extra, rewritten)
     except RsdataError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -489,7 +491,7 @@ def _land(
             warnings=tuple(outcome["warnings"]) + tuple(notes),
         )
     )
-    return read_manifest(out)
+    return manifest  # commit_revision listed the entry in it and wrote it; the lock is held: nothing else changed it
 
 
 class _Signals:

@@ -63,6 +63,30 @@ def test_a_failing_source_is_reported_and_the_others_still_land(tmp_path: Path) 
     assert Dataset(tmp_path / "ds").episode_ids == ["good"]
 
 
+def test_commits_do_not_read_the_manifest_again_however_many_sources(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each commit lists its episode in the manifest it holds under the lock: reads stay O(1) in the source count."""
+    import rsdata.format.manifest as manifest_module
+
+    reads = 0
+    real = manifest_module._load_json
+
+    def counted(path: Path) -> object:
+        nonlocal reads
+        reads += 1
+        return real(path)
+
+    monkeypatch.setattr(manifest_module, "_load_json", counted)
+    counts = []
+    for n in (2, 5):
+        reads = 0
+        bags = [small_bag(tmp_path / f"src{n}" / f"b{k}.bag", frames=3, seed=k) for k in range(n)]
+        report = ingest(bags, tmp_path / f"ds{n}")
+        assert [r.status for r in report.results] == ["ingested"] * n
+        counts.append(reads)
+    assert counts[0] == counts[1]
+    assert Dataset(tmp_path / "ds5").episode_ids == [f"b{k}" for k in range(5)]
+
+
 def test_parallel_workers_give_the_same_episodes(tmp_path: Path) -> None:
     bags = [small_bag(tmp_path / f"b{i}.bag", seed=i) for i in range(3)]
     serial = ingest(bags, tmp_path / "s", workers=1)

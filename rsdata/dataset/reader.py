@@ -46,9 +46,10 @@ from rsdata.format.records import COLOR, DEPTH, JointTrajectory
 class Dataset:
     """A dataset folder opened for reading."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, manifest: Manifest | None = None) -> None:
+        """Open ``path``; ``manifest``: its manifest already read and checked (ingest, holding the lock)."""
         self.path = Path(path)
-        self.manifest: Manifest = read_manifest(self.path)
+        self.manifest: Manifest = manifest if manifest is not None else read_manifest(self.path)
 
     def __repr__(self) -> str:
         return f"Dataset({str(self.path)!r}, episodes={len(self)})"
