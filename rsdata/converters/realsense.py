@@ -17,8 +17,9 @@ written at the start) and each stream's first metadata, which decompresses the
 first chunk or two. Iterating the frames is the one pass over everything per
 sample: images, their metadata and the IMU, in the reader's bag-time order.
 Every metadata message of a sample carries its image's bag time, so a sample is
-complete when the bag time moves on; IMU samples are gathered on the way and
-filled into ``Recording.imu`` when the frames are exhausted.
+complete when the bag time moves on; IMU samples are gathered on the way (on disk past a block,
+in the writer's scratch folder: rsdata.format.imu_spill) and filled into ``Recording.imu`` when the
+frames are exhausted.
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from __future__ import annotations
 import heapq
 import re
 import struct
-from array import array
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
@@ -42,8 +42,9 @@ from rsdata.converters import profiles, ros1_chunks, ros1_plain
 from rsdata.converters.profiles import RealSenseProfile
 from rsdata.converters.source import CachedTypesReader, SourceFile, describe, source_file
 from rsdata.errors import RsdataError, SourceError
+from rsdata.format.imu_spill import ImuGather
 from rsdata.format.layout import sanitize_episode_id
-from rsdata.format.records import CameraIntrinsics, Frame, ImuSamples, Recording, StreamSpec
+from rsdata.format.records import CameraIntrinsics, Frame, Recording, StreamSpec
 
 _TOPIC = re.compile(r"^/device_\d+/sensor_(?P<sensor>\d+)/(?P<type>[A-Za-z]+)_(?P<idx>\d+)/(?P<leaf>.+)$")
 _OPTION = re.compile(r"^/device_\d+/sensor_(?P<sensor>\d+)/option/(?P<name>[^/]+)/value$")
@@ -357,27 +358,6 @@ def _spec(scan: Scan, topic: Topic) -> StreamSpec:
     return spec
 
 
-class _ImuGather:
-    """IMU samples met in the frame pass, kept as flat arrays (32 bytes a sample), sorted when done."""
-
-    def __init__(self) -> None:
-        self._stamps: dict[str, array[int]] = {}
-        self._xyz: dict[str, array[float]] = {}
-
-    def add(self, stream: str, wall_ns: int, xyz: tuple[float, float, float]) -> None:
-        self._stamps.setdefault(stream, array("q")).append(wall_ns)
-        self._xyz.setdefault(stream, array("d")).extend(xyz)
-
-    def samples(self) -> tuple[ImuSamples, ...]:
-        out = []
-        for stream in sorted(self._stamps):
-            stamps = np.frombuffer(self._stamps[stream], np.int64)
-            order = np.argsort(stamps, kind="stable")
-            xyz = np.frombuffer(self._xyz[stream], np.float64).reshape(-1, 3)
-            out.append(ImuSamples(stream, stamps[order], xyz[order]))
-        return tuple(out)
-
-
 def _counter(meta: dict[str, str], keys: tuple[str, ...], seq: int | None) -> int | None:
     value = next((meta[k] for k in keys if k in meta), None)
     return int(value) if value is not None and value.strip().isdigit() else seq
@@ -406,7 +386,7 @@ def _frames(
     heap: list[tuple[int, int, Frame]] = []
     frames: dict[str, int] = {}
     counts: dict[str, int] = {}
-    imu = _ImuGather()
+    imu = ImuGather(recording.scratch)  # on disk past a block when the writer gave a scratch folder
     conns = [c for c in reader.connections if c.topic in topics and topics[c.topic].leaf in IMAGE_LEAVES + SAMPLE_LEAVES]
     sample = _Sample()
     for n, conn, bag_ns, raw in messages(reader, conns, scan.path, gen.WHAT):
@@ -462,7 +442,7 @@ def _pairs(reader: AnyReader, conn: Any, raw: bytes, gen: Generation, path: Path
     return gen.pairs(deserialize(reader, raw, conn.msgtype, path, where))
 
 
-def _complete(sample: _Sample, scan: Scan, clock: Clock, heap: list[tuple[int, int, Frame]], imu: _ImuGather) -> Iterator[Frame]:
+def _complete(sample: _Sample, scan: Scan, clock: Clock, heap: list[tuple[int, int, Frame]], imu: ImuGather) -> Iterator[Frame]:
     """Put one complete sample's frames on the reorder heap (yielding what leaves it) and its IMU readings aside."""
     for n, topic, header_ns, seq, image in sample.images:
         meta = sample.meta.get(topic.stream, {})

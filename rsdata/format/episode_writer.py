@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import queue
+import shutil
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -32,9 +33,9 @@ from rsdata import __version__
 from rsdata.errors import SourceError
 from rsdata.format import align, chunking, codecs, mcap_streams, tables
 from rsdata.format.chunking import GroupedWriter
-from rsdata.format.layout import MCAP, TABLE_FILES
+from rsdata.format.layout import MCAP, SCRATCH, TABLE_FILES
 from rsdata.format.mcap_parallel import ParallelChunkWriter
-from rsdata.format.records import COLOR, COLOR_CODECS, DEPTH, Frame, ImuSamples, JointTrajectory, Recording, StreamSpec
+from rsdata.format.records import COLOR, COLOR_CODECS, DEPTH, Frame, JointTrajectory, Recording, StreamSpec
 
 DEFAULT_CODEC = "jpeg"
 CHUNK_SIZE = 1024 * 1024  # small chunks: random access decompresses ~1 MiB (measured: 2x faster than 4 MiB)
@@ -144,6 +145,16 @@ class EpisodeWriter:
     def write(self, progress: Callable[[int], None] | None = None) -> dict[str, Any]:
         """Write the MCAP and the tables; return the episode row."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        scratch = self.out_dir / SCRATCH
+        scratch.mkdir(exist_ok=True)
+        self.recording.scratch = scratch  # a one-pass converter keeps its IMU there (rsdata.format.imu_spill)
+        try:
+            return self._write(progress)
+        finally:
+            shutil.rmtree(scratch, ignore_errors=True)
+            self.recording.scratch = None
+
+    def _write(self, progress: Callable[[int], None] | None) -> dict[str, Any]:
         workers = max(1, self.options.workers)
         with (self.out_dir / MCAP).open("wb") as file, \
                 ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rsdata-compress") as compress:
@@ -170,7 +181,7 @@ class EpisodeWriter:
         if self.recording.joints is not None:
             pq.write_table(joints_table(self.recording.episode, self.recording.joints), self.out_dir / TABLE_FILES["joints"])
         if self.recording.imu:
-            pq.write_table(self._imu_table(), self.out_dir / TABLE_FILES["imu"])
+            self._write_imu_table(self.out_dir / TABLE_FILES["imu"])
         row = self._episode_row(frames)
         pq.write_table(pa.Table.from_pylist([row], schema=tables.EPISODE), self.out_dir / TABLE_FILES["episode"])
         return row
@@ -289,11 +300,13 @@ class EpisodeWriter:
             add_joints(side, channels, self.recording.joints)
         for samples in self.recording.imu:
             channel = channels.json(mcap_streams.imu_topic(samples.sensor), mcap_streams.IMU_JSON_SCHEMA)
+            blocks = list(samples.blocks())  # known before the frames: a converter that holds them in memory
+            stamps, xyz = np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks])
 
-            def imu_payload(i: int, s: ImuSamples = samples) -> bytes:
-                return mcap_streams.imu_payload(int(s.timestamp_ns[i]), s.xyz[i])
+            def imu_payload(i: int, t: np.ndarray = stamps, v: np.ndarray = xyz) -> bytes:
+                return mcap_streams.imu_payload(int(t[i]), v[i])
 
-            side.add(channel, samples.timestamp_ns, imu_payload)
+            side.add(channel, stamps, imu_payload)
         return side
 
     def _late_imu(self, writer: GroupedWriter, channels: mcap_streams.ChannelRegistry) -> None:
@@ -305,10 +318,13 @@ class EpisodeWriter:
         for samples in self.recording.imu:
             topic = mcap_streams.imu_topic(samples.sensor)
             channel = channels.json(topic, mcap_streams.IMU_JSON_SCHEMA, group=f"late:{topic}")
-            for i in range(len(samples)):
-                t = int(samples.timestamp_ns[i])
-                writer.add_message(channel_id=channel, log_time=t, publish_time=t, sequence=i,
-                                   data=mcap_streams.imu_payload(t, samples.xyz[i]))
+            i = 0
+            for stamps, xyz in samples.blocks():
+                for j in range(len(stamps)):
+                    t = int(stamps[j])
+                    writer.add_message(channel_id=channel, log_time=t, publish_time=t, sequence=i,
+                                       data=mcap_streams.imu_payload(t, xyz[j]))
+                    i += 1
 
     # -- tables ---------------------------------------------------------------------------------
 
@@ -343,23 +359,23 @@ class EpisodeWriter:
             DEPTH: align.pair_nearest(stamps[DEPTH], stamps[COLOR], tol),
         }
 
-    def _imu_table(self) -> pa.Table:
-        parts = []
-        for s in self.recording.imu:
-            parts.append(
-                pa.table(
-                    {
-                        "episode": [self.recording.episode] * len(s),
-                        "sensor": [s.sensor] * len(s),
-                        "timestamp_ns": s.timestamp_ns,
-                        "x": s.xyz[:, 0],
-                        "y": s.xyz[:, 1],
-                        "z": s.xyz[:, 2],
-                    },
-                    schema=tables.IMU,
-                )
-            )
-        return pa.concat_tables(parts)
+    def _write_imu_table(self, path: Path) -> None:
+        """The ``imu`` table, sensor by sensor, a block at a time (samples kept on disk are not loaded whole)."""
+        with pq.ParquetWriter(path, tables.IMU) as out:
+            for s in self.recording.imu:
+                for stamps, xyz in s.blocks():
+                    n = len(stamps)
+                    out.write_table(pa.table(
+                        {
+                            "episode": pa.repeat(pa.scalar(self.recording.episode, pa.string()), n),
+                            "sensor": pa.repeat(pa.scalar(s.sensor, pa.string()), n),
+                            "timestamp_ns": stamps,
+                            "x": xyz[:, 0],
+                            "y": xyz[:, 1],
+                            "z": xyz[:, 2],
+                        },
+                        schema=tables.IMU,
+                    ))
 
     def _episode_row(self, frames: pa.Table) -> dict[str, Any]:
         rec = self.recording
@@ -368,7 +384,7 @@ class EpisodeWriter:
             times += [int(rec.joints.timestamp_ns[0]), int(rec.joints.timestamp_ns[-1])]
         for s in rec.imu:
             if len(s):
-                times += [int(s.timestamp_ns[0]), int(s.timestamp_ns[-1])]
+                times += list(s.span())
         start, end = (min(times), max(times)) if times else (0, 0)
         main = self._specs.get(COLOR) or self._specs.get(DEPTH)
         depth = self._specs.get(DEPTH)

@@ -38,6 +38,7 @@ TABLE_FILES = {
 }
 TMP_PREFIX = ".tmp-"
 MADE_MARKER = ".rsdata-made"  # in a folder rsdata made and may delete once the manifest does not list it
+SCRATCH = ".scratch"  # inside an episode being written: what a converter keeps until its frames are done
 TOKEN_LENGTH = 8  # hex digits of a temp folder's token
 
 _ID = r"[a-z0-9][a-z0-9_\-]*"

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -76,9 +77,25 @@ class JointTrajectory:
         return int(self.timestamp_ns.shape[0])
 
 
+class ImuSeries(Protocol):
+    """Time-ordered samples of one motion sensor, read in blocks (in memory or on disk)."""
+
+    @property
+    def sensor(self) -> str:
+        """``accel`` or ``gyro`` (RealSense names)."""
+
+    def __len__(self) -> int: ...
+
+    def span(self) -> tuple[int, int]:
+        """First and last timestamp (ns); only called when there are samples."""
+
+    def blocks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """``(timestamps (n,) int64, xyz (n, 3) float64)`` in time order, a bounded number of samples at a time."""
+
+
 @dataclass(frozen=True)
 class ImuSamples:
-    """Samples of one motion sensor (``accel`` in m/s^2 or ``gyro`` in rad/s)."""
+    """Samples of one motion sensor (``accel`` in m/s^2 or ``gyro`` in rad/s), in memory."""
 
     sensor: str
     timestamp_ns: np.ndarray  # (n,) int64
@@ -86,6 +103,12 @@ class ImuSamples:
 
     def __len__(self) -> int:
         return int(self.timestamp_ns.shape[0])
+
+    def span(self) -> tuple[int, int]:
+        return int(self.timestamp_ns[0]), int(self.timestamp_ns[-1])
+
+    def blocks(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        yield self.timestamp_ns, self.xyz
 
 
 @dataclass(frozen=True)
@@ -118,7 +141,7 @@ class Recording:
     streams: tuple[StreamSpec, ...] = ()
     frames: Callable[[], Iterator[Frame]] = lambda: iter(())
     joints: JointTrajectory | None = None
-    imu: tuple[ImuSamples, ...] = ()  # a converter that reads its source once fills it while frames are iterated
+    imu: tuple[ImuSeries, ...] = ()  # a converter that reads its source once fills it while frames are iterated
     device: dict[str, str] = field(default_factory=dict)
     annotations_dir: Path | None = None
     labels: tuple[SourceLabel, ...] = ()  # labels read from the source itself (validated like any label)
@@ -126,6 +149,10 @@ class Recording:
     warnings: list[str] = field(default_factory=list)
     # Filled while frames are iterated (e.g. undecodable video frames).
     lost_frames: dict[str, int] = field(default_factory=dict)
+    # Set by the writer before it iterates the frames: a folder inside the episode being written where a
+    # one-pass converter may keep what it gathers until the frames are done (rsdata.format.imu_spill);
+    # the writer removes it. None: keep it in memory.
+    scratch: Path | None = None
 
     def stream(self, name: str) -> StreamSpec | None:
         """Return the stream called ``name`` or ``None``."""
