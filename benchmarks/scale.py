@@ -3,8 +3,8 @@
     python benchmarks/scale.py [--frames 900] [--factors 1,2,4] [--work DIR]
 
 For each factor F it writes one RealSense bag of ``F x frames`` 640x480 RGB-D frames
-at 30 fps (rsdata/samples/realsense_bag.py; 900 frames = 30 s = 1.4 GB of raw
-bag), then runs each step in its own child process and reads that process's peak
+at 30 fps with the D435i's IMU (200 Hz accel, 400 Hz gyro) (rsdata/samples/realsense_bag.py;
+900 frames = 30 s = 1.4 GB of raw bag), then runs each step in its own child process and reads that process's peak
 resident memory from ``os.wait4`` (``ru_maxrss``, which covers the processes it
 waited for too):
 
@@ -47,7 +47,7 @@ from pathlib import Path
 from rsdata.samples import realsense_bag as rb
 pixels = functools.lru_cache(maxsize=90)(lambda i: rb.synth_frame(i, 640, 480, 0))
 rb.frame_pixels = lambda i, spec: pixels(i % 90)
-rb.write_realsense_bag(Path(sys.argv[1]), rb.BagSpec(frames=int(sys.argv[2])))
+rb.write_realsense_bag(Path(sys.argv[1]), rb.BagSpec(frames=int(sys.argv[2]), imu=True))
 """
 
 LOAD = """

@@ -19,7 +19,9 @@ from io import BytesIO
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import zstandard
 from mcap.data_stream import ReadDataStream
@@ -433,6 +435,33 @@ def check_row_counts(dataset: Dataset) -> list[Finding]:
     return [f for entry in dataset.manifest.episodes for f in _episode_rows(dataset, entry)]
 
 
+_ROW_COLUMNS: dict[str, list[str] | None] = {  # what the row checks read of each table: columns, not Python rows
+    "episode": None, "frames": ["stream", "frame_index", "timestamp_ns"], "joints": ["timestamp_ns"], "imu": ["sensor"],
+}
+_NO_ROWS = (np.zeros(0, np.float64), np.zeros(0, np.int64), np.zeros(0, bool))
+
+
+def _per_stream(frames: pa.Table) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per stream, in table order: frame_index (float, NaN where null), timestamp_ns (0 where null), and which are set."""
+    if not {"stream", "frame_index", "timestamp_ns"} <= set(frames.column_names) or frames.num_rows == 0:
+        return {}
+    out = {}
+    streams = frames.column("stream")
+    for name in pc.unique(streams).to_pylist():
+        if name is None:
+            continue
+        rows = frames.filter(pc.equal(streams, name))
+        index = rows.column("frame_index").cast(pa.float64()).to_numpy()
+        stamps = rows.column("timestamp_ns")
+        valid = pc.is_valid(stamps).to_numpy(zero_copy_only=False)
+        out[name] = (index, pc.fill_null(stamps, 0).to_numpy(), valid)
+    return out
+
+
+def _value(x: float) -> object:
+    return None if np.isnan(x) else int(x)
+
+
 def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
     out: list[Finding] = []
     folder, hint = dataset.path / entry.dir, _reingest(dataset, entry)
@@ -446,45 +475,48 @@ def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
     except (*_DAMAGE, OSError, AttributeError) as exc:
         bad("row-count", MCAP, f"message counts unreadable, rows not compared: {exc or type(exc).__name__}")
         return out
-    tables: dict[str, dict[str, list[Any]]] = {}
-    for name in ("episode", "frames", "joints", "imu"):
+    tables: dict[str, pa.Table] = {}
+    for name, columns in _ROW_COLUMNS.items():
         try:
             file = TABLE_FILES[name]
-            tables[name] = pq.read_table(folder / file).to_pydict() if file in entry.files else {}
+            tables[name] = pq.read_table(folder / file, columns=columns) if file in entry.files else pa.table({})
         except (OSError, pa.ArrowException) as exc:
             bad("row-count", name, f"table does not read: {exc}")
-    frames, joints, imu = (tables.get(t, {}) for t in ("frames", "joints", "imu"))
-    per_stream: dict[str, list[tuple[int, int]]] = {}
-    for stream, index, ts in zip(frames.get("stream", []), frames.get("frame_index", []),
-                                 frames.get("timestamp_ns", []), strict=True):
-        per_stream.setdefault(stream, []).append((index, ts))
+    frames, joints, imu = (tables.get(t, pa.table({})) for t in ("frames", "joints", "imu"))
+    per_stream = _per_stream(frames)
     image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
     for stream in sorted(set(per_stream) | image_streams) if "frames" in tables else ():
-        rows, msgs = per_stream.get(stream, []), topics[f"/{stream}/image"]
-        if len(rows) != msgs:
-            bad("row-count", "frames", f"stream {stream}: {len(rows)} rows, {msgs} messages on /{stream}/image")
-        wrong = next((i for i, (index, _ts) in enumerate(rows) if index != i), None)
-        if wrong is not None:
-            bad("frame-index", "frames", f"stream {stream}: frame_index {rows[wrong][0]} at position {wrong} "
-                "(must be 0..n-1)", wrong)
-        back = next((i for i in range(1, len(rows)) if rows[i][1] is None or rows[i - 1][1] is None
-                     or rows[i][1] < rows[i - 1][1]), None)
-        if back is not None:
-            bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {back}", back)
-    n_joints, sensors = len(joints.get("timestamp_ns", [])), Counter(imu.get("sensor", []))
+        index, stamps, valid = per_stream.get(stream, _NO_ROWS)
+        msgs = topics[f"/{stream}/image"]
+        if len(index) != msgs:
+            bad("row-count", "frames", f"stream {stream}: {len(index)} rows, {msgs} messages on /{stream}/image")
+        wrong = np.flatnonzero(index != np.arange(len(index)))
+        if len(wrong):
+            bad("frame-index", "frames", f"stream {stream}: frame_index {_value(index[wrong[0]])} at position "
+                f"{int(wrong[0])} (must be 0..n-1)", int(wrong[0]))
+        back = np.flatnonzero(~valid[1:] | ~valid[:-1] | (stamps[1:] < stamps[:-1]))
+        if len(back):
+            at = int(back[0]) + 1
+            bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {at}", at)
+    n_joints = joints.num_rows
+    sensors: Counter[str] = Counter()
+    if "sensor" in imu.column_names:
+        for item in pc.value_counts(imu.column("sensor")).to_pylist():
+            sensors[item["values"]] += item["counts"]
     if "joints" in tables and n_joints != topics["/joints"]:
         bad("row-count", "joints", f"{n_joints} rows, {topics['/joints']} messages on /joints")
     for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():
         if sensors[sensor] != topics[f"/imu/{sensor}"]:
             bad("row-count", "imu", f"{sensors[sensor]} {sensor} rows, {topics[f'/imu/{sensor}']} messages "
                 f"on /imu/{sensor}")
-    row = tables.get("episode")
-    if row is None or len(tables) < 4:  # a table that does not read is reported above
+    if "episode" not in tables or len(tables) < 4:  # a table that does not read is reported above
         return out
+    row = tables["episode"].to_pydict()
     if len(row.get("episode", [])) != 1:
         bad("episode-row", "episode", f"{len(row.get('episode', []))} rows, expected 1")
         return out
-    actual = {"color_frames": len(per_stream.get("color", [])), "depth_frames": len(per_stream.get("depth", [])),
+    actual = {"color_frames": len(per_stream.get("color", _NO_ROWS)[0]),
+              "depth_frames": len(per_stream.get("depth", _NO_ROWS)[0]),
               "joint_samples": n_joints, "imu_samples": sum(sensors.values())}
     for column, n in actual.items():
         if row.get(column, [n])[0] not in (None, n):
