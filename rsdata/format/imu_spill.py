@@ -23,7 +23,8 @@ import numpy as np
 
 from rsdata.format.records import ImuSamples, ImuSeries
 
-BLOCK = 1 << 16  # samples per sensor kept in memory, and read back at a time (2 MB)
+BLOCK = 1 << 12  # samples of a sensor kept in memory before they go to disk (128 kB)
+READ_BLOCK = 1 << 14  # samples read back at a time (512 kB)
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class SpilledImu:
     count: int
     first_ns: int
     last_ns: int
-    block: int = BLOCK
+    block: int = READ_BLOCK
 
     def __len__(self) -> int:
         return self.count
@@ -57,8 +58,8 @@ class SpilledImu:
 class ImuGather:
     """The samples of each sensor as they come; at most ``block`` a sensor in memory when there is a scratch folder."""
 
-    def __init__(self, scratch: Path | None = None, block: int | None = None) -> None:
-        self._scratch, self._block = scratch, block or BLOCK
+    def __init__(self, scratch: Path | None = None, block: int | None = None, read_block: int | None = None) -> None:
+        self._scratch, self._block, self._read_block = scratch, block or BLOCK, read_block or READ_BLOCK
         self._stamps: dict[str, array[int]] = {}
         self._xyz: dict[str, array[float]] = {}
         self._spilled: dict[str, int] = {}  # samples of a sensor on disk
@@ -98,7 +99,7 @@ class ImuGather:
             self._spill(sensor)
             stamps_path, xyz_path = self._paths(sensor)
             spilled = SpilledImu(sensor, stamps_path, xyz_path, self._spilled[sensor], self._first[sensor],
-                                 self._last[sensor], self._block)
+                                 self._last[sensor], self._read_block)
             if self._ordered[sensor]:
                 out.append(spilled)
             else:  # out of order: read back whole and sorted (the one case held in memory)

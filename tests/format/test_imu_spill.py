@@ -24,7 +24,7 @@ from rsdata.samples.realsense_bag import BagSpec, write_realsense_bag
 
 
 def test_a_sensor_past_one_block_is_kept_on_disk_and_read_back_in_order(tmp_path: Path) -> None:
-    gather = ImuGather(tmp_path, block=4)
+    gather = ImuGather(tmp_path, block=4, read_block=4)
     for i in range(10):
         gather.add("gyro", 1000 + i, (float(i), 2.0 * i, -1.0))
         assert gather.in_memory() <= 4
