@@ -60,7 +60,6 @@ from rsdata.samples.realsense_bag import BagSpec, frame_pixels, write_realsense_
 GOAL_RATIO = 1.25
 GOAL_DISK = 5.0
 CODECS = ("jpeg", "h264", "png")
-PLAIN = {ros1_plain.IMU_MD5: ros1_plain.imu, ros1_plain.KEY_VALUE_MD5: ros1_plain.key_value}
 
 
 class Timer:
@@ -86,7 +85,7 @@ def read_bag(bag: Path) -> tuple[Timer, list[np.ndarray], list[np.ndarray]]:
     colour, depth = [], []
     with Reader(bag) as reader:
         ts = _typestore(tuple((c.msgtype, c.msgdef.data) for c in reader.connections))
-        raws = [(conn.msgtype, PLAIN.get(conn.digest), raw) for conn, _t, raw in reader.messages()]
+        raws = [(conn.msgtype, ros1_plain.PARSERS.get(conn.digest), raw) for conn, _t, raw in reader.messages()]
         for msgtype, raw in {t: r for t, _p, r in raws}.items():  # rosbags compiles a deserialiser on first use
             ts.deserialize_ros1(raw, msgtype)
         chunks = [reader.chunks[info.pos] for info in sorted(reader.chunk_infos, key=lambda i: i.pos)]

@@ -421,10 +421,7 @@ def _imu_reading(
 ) -> tuple[int, tuple[float, float, float]]:
     """Header stamp (ns) and the accel or gyro vector of one IMU message (struct-parsed when the layout is ROS1's)."""
     if conn.digest == ros1_plain.IMU_MD5:
-        try:
-            stamp, angular, linear = ros1_plain.imu(raw)
-        except ValueError as exc:
-            raise SourceError(f"cannot read {conn.msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
+        stamp, angular, linear = _plain(ros1_plain.imu, raw, conn, path, where)
         return stamp, linear if kind == "accel" else angular
     msg = deserialize(reader, raw, conn.msgtype, path, where)
     vec = msg.linear_acceleration if kind == "accel" else msg.angular_velocity
@@ -434,12 +431,17 @@ def _imu_reading(
 def _pairs(reader: AnyReader, conn: Any, raw: bytes, gen: Generation, path: Path, where: str) -> dict[str, str]:
     """``key -> value`` of one metadata message (struct-parsed when it is a ROS1 KeyValue)."""
     if conn.digest == ros1_plain.KEY_VALUE_MD5:
-        try:
-            key, value = ros1_plain.key_value(raw)
-        except ValueError as exc:
-            raise SourceError(f"cannot read {conn.msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
+        key, value = _plain(ros1_plain.key_value, raw, conn, path, where)
         return {key: value}
     return gen.pairs(deserialize(reader, raw, conn.msgtype, path, where))
+
+
+def _plain(parse: Callable[[bytes], Any], raw: bytes, conn: Any, path: Path, where: str) -> Any:
+    """A :mod:`ros1_plain` parser on one message; a damaged one is a located SourceError, as :func:`deserialize` gives."""
+    try:
+        return parse(raw)
+    except ValueError as exc:
+        raise SourceError(f"cannot read {conn.msgtype} message ({len(raw)} bytes): {describe(exc)}", path, where) from exc
 
 
 def _complete(sample: _Sample, scan: Scan, clock: Clock, heap: list[tuple[int, int, Frame]], imu: ImuGather) -> Iterator[Frame]:

@@ -53,3 +53,6 @@ def key_value(raw: bytes | memoryview) -> tuple[str, str]:
     if off != len(raw):
         raise ValueError(f"KeyValue message of {len(raw)} bytes has {len(raw) - off} bytes after its value")
     return key, value
+
+
+PARSERS = {IMU_MD5: imu, KEY_VALUE_MD5: key_value}  # md5sum -> parser, for readers that pick by connection

@@ -77,8 +77,7 @@ class ImuGather:
             self._number[sensor] = len(self._number)
         elif wall_ns < self._last[sensor]:
             self._ordered[sensor] = False
-        self._last[sensor] = max(self._last[sensor], wall_ns)
-        self._first[sensor] = min(self._first[sensor], wall_ns)
+        self._last[sensor] = max(self._last[sensor], wall_ns)  # an ordered sensor's first stamp is its first sample's
         stamps.append(wall_ns)
         self._xyz[sensor].extend(xyz)
         if self._scratch is not None and len(stamps) >= self._block:

@@ -1,8 +1,9 @@
 """IMU samples gathered in one pass are kept on disk past a block, and an ingest writes the same episode either way.
 
-The in-memory path is the reference: a bag ingested with a tiny block (every sensor spilled
-many times) gives the same imu table and the same MCAP IMU messages as with the default block
-(nothing spilled at this length), and leaves no scratch files in the episode.
+Oracles: hand-made samples for the gatherer; rosbags reading the bag's IMU messages for the
+ingested table (values, and stamps up to the one clock offset); and the in-memory path, which
+a bag ingested with a tiny block (every sensor spilled many times) must match exactly, MCAP
+IMU messages included, leaving no scratch files in the episode.
 """
 
 from __future__ import annotations
@@ -10,9 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
 
 from rsdata.dataset import Dataset
 from rsdata.format import imu_spill
@@ -52,6 +55,25 @@ def test_samples_out_of_order_are_sorted_whether_kept_in_memory_or_on_disk(tmp_p
         assert accel.xyz[:, 0].tolist() == [float(t) for t in sorted(stamps)]
 
 
+def rosbags_imu(bag: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per sensor: header stamps (ns) and the vector ingest keeps (accel: linear acceleration, gyro: angular velocity)."""
+    out: dict[str, tuple[list[int], list[tuple[float, float, float]]]] = {}
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic.endswith("/imu/data")]
+        for conn, _t, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            sensor = "accel" if "/Accel_" in conn.topic else "gyro"
+            vec = msg.linear_acceleration if sensor == "accel" else msg.angular_velocity
+            stamps, xyz = out.setdefault(sensor, ([], []))
+            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            xyz.append((vec.x, vec.y, vec.z))
+    result = {}
+    for sensor, (stamps, xyz) in out.items():
+        order = np.argsort(stamps, kind="stable")
+        result[sensor] = (np.asarray(stamps)[order], np.asarray(xyz)[order])
+    return result
+
+
 def imu_messages(mcap: Path) -> list[tuple[str, int, int, bytes]]:
     with mcap.open("rb") as handle:
         return [(c.topic, m.log_time, m.sequence, m.data) for _s, c, m in make_reader(handle).iter_messages()
@@ -78,6 +100,14 @@ def test_an_ingest_with_the_imu_on_disk_writes_what_the_in_memory_one_writes(
     folders = {name: tmp_path / name / ep.entry.dir for name, ep in episodes.items()}
     tables = {name: pq.read_table(folder / "imu.parquet") for name, folder in folders.items()}
     assert tables["disk"].num_rows > 50
+    oracle = rosbags_imu(bag)  # the third-party reader of the source
+    assert set(oracle) == {"accel", "gyro"}
+    for sensor, (stamps, xyz) in oracle.items():
+        rows = tables["disk"].filter(pc.equal(tables["disk"].column("sensor"), sensor))
+        got = np.column_stack([rows.column(c).to_numpy() for c in ("x", "y", "z")])
+        np.testing.assert_array_equal(got, xyz)
+        wall = rows.column("timestamp_ns").to_numpy()
+        assert len(set((wall - stamps).tolist())) == 1  # the device clock put on the epoch by one offset
     assert tables["disk"].equals(tables["memory"])
     assert imu_messages(folders["disk"] / "streams.mcap") == imu_messages(folders["memory"] / "streams.mcap")
     assert not (folders["disk"] / SCRATCH).exists()

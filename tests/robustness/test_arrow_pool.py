@@ -3,7 +3,9 @@
 pyarrow's default pool (mimalloc in its wheels) kept the pages that Parquet
 reads freed, so `rsdata validate` and `rsdata clips` grew with the episode's
 length (docs/benchmarks.md, Scale). The pool is picked when pyarrow is
-imported, so each case runs in a fresh interpreter.
+imported, so each case runs in a fresh interpreter. Oracle: pyarrow's own report of
+the pool it uses (``default_memory_pool().backend_name``), against the backend named
+by Arrow's documented ``ARROW_DEFAULT_MEMORY_POOL`` values.
 """
 
 from __future__ import annotations
