@@ -13,6 +13,7 @@ import json
 import queue
 import shutil
 import threading
+from array import array
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -22,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
@@ -38,6 +40,7 @@ from rsdata.format.mcap_parallel import ParallelChunkWriter
 from rsdata.format.records import COLOR, COLOR_CODECS, DEPTH, Frame, JointTrajectory, Recording, StreamSpec
 
 DEFAULT_CODEC = "jpeg"
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 CHUNK_SIZE = 1024 * 1024  # small chunks: random access decompresses ~1 MiB (measured: 2x faster than 4 MiB)
 
 
@@ -58,12 +61,37 @@ class WriteOptions:
         return d
 
 
+class _Nullable:
+    """An int64 column that may hold None, 9 bytes a value (values + validity), not a Python object each."""
+
+    def __init__(self) -> None:
+        self.values: array[int] = array("q")
+        self.valid = bytearray()
+
+    def append(self, value: int | None) -> None:
+        self.values.append(0 if value is None else value)
+        self.valid.append(value is not None)
+
+    def all_valid(self) -> bool:
+        return self.valid.count(0) == 0
+
+    def arrow(self) -> pa.Array:
+        mask = np.frombuffer(self.valid, np.uint8) == 0
+        return pa.array(np.frombuffer(self.values, np.int64), type=pa.int64(), mask=mask if mask.any() else None)
+
+
 @dataclass
 class _StreamRows:
-    timestamps: list[int] = field(default_factory=list)
-    sensor: list[int | None] = field(default_factory=list)
-    counters: list[int | None] = field(default_factory=list)
-    keyframes: list[int] = field(default_factory=list)
+    """What the frames table needs of a stream's frames, kept as typed arrays.
+
+    An episode's frames are held until the table is written at its end, so they
+    are kept compact (~33 bytes a frame) rather than as Python ints (~150).
+    """
+
+    timestamps: array[int] = field(default_factory=lambda: array("q"))
+    sensor: _Nullable = field(default_factory=_Nullable)
+    counters: _Nullable = field(default_factory=_Nullable)
+    keyframes: array[int] = field(default_factory=lambda: array("q"))
 
 
 def _prefetch(frames: Iterator[Frame], depth: int = 16) -> Iterator[Frame]:
@@ -279,6 +307,10 @@ class EpisodeWriter:
             raise SourceError("timestamp goes back in time", self.recording.source, where)
         if frame.timestamp_ns < 0:
             raise SourceError("negative timestamp", self.recording.source, where)
+        for what, value in (("timestamp", frame.timestamp_ns), ("sensor timestamp", frame.sensor_timestamp_ns),
+                            ("frame counter", frame.frame_counter)):
+            if value is not None and not _INT64_MIN <= value <= _INT64_MAX:
+                raise SourceError(f"{what} {value} does not fit in 64 bits", self.recording.source, where)
         return spec
 
     @staticmethod
@@ -329,26 +361,32 @@ class EpisodeWriter:
     # -- tables ---------------------------------------------------------------------------------
 
     def _frames_table(self) -> pa.Table:
-        columns: dict[str, list[Any]] = {name: [] for name in tables.FRAMES.names}
-        stamps = {n: np.asarray(r.timestamps, dtype=np.int64) for n, r in self._rows.items()}
+        stamps = {n: np.frombuffer(r.timestamps, np.int64) for n, r in self._rows.items()}
         pairs = self._pairs(stamps)
+        parts = []
         for name, rows in self._rows.items():
             n = len(rows.timestamps)
             spec = self._specs[name]
-            counters = None if any(c is None for c in rows.counters) else np.asarray(rows.counters, dtype=np.int64)
-            columns["episode"] += [self.recording.episode] * n
-            columns["stream"] += [name] * n
-            columns["frame_index"] += list(range(n))
-            columns["timestamp_ns"] += rows.timestamps
-            columns["sensor_timestamp_ns"] += rows.sensor
-            columns["frame_counter"] += rows.counters
-            columns["gap_before"] += align.gaps_before(stamps[name], counters, spec.fps).tolist()
-            columns["keyframe_index"] += rows.keyframes
+            counters = np.frombuffer(rows.counters.values, np.int64) if rows.counters.all_valid() else None
             pair = pairs.get(name)
-            columns["pair_index"] += [None] * n if pair is None else [int(p) if p >= 0 else None for p in pair]
-            columns["command"] += [None] * n
-            columns["action"] += [None] * n
-        return pa.table(columns, schema=tables.FRAMES)
+            parts.append(pa.table(
+                {
+                    "episode": pa.repeat(pa.scalar(self.recording.episode, pa.string()), n),
+                    "stream": pa.repeat(pa.scalar(name, pa.string()), n),
+                    "frame_index": np.arange(n, dtype=np.int32),
+                    "timestamp_ns": stamps[name],
+                    "sensor_timestamp_ns": rows.sensor.arrow(),
+                    "frame_counter": rows.counters.arrow(),
+                    "gap_before": align.gaps_before(stamps[name], counters, spec.fps),
+                    "keyframe_index": np.asarray(rows.keyframes, dtype=np.int32),
+                    "pair_index": pa.nulls(n, pa.int32()) if pair is None
+                    else pa.array(pair.astype(np.int32), type=pa.int32(), mask=pair < 0),
+                    "command": pa.nulls(n, pa.string()),
+                    "action": pa.nulls(n, pa.string()),
+                },
+                schema=tables.FRAMES,
+            ))
+        return pa.concat_tables(parts) if parts else tables.FRAMES.empty_table()
 
     def _pairs(self, stamps: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if COLOR not in stamps or DEPTH not in stamps:
@@ -379,7 +417,7 @@ class EpisodeWriter:
 
     def _episode_row(self, frames: pa.Table) -> dict[str, Any]:
         rec = self.recording
-        times = [t for r in self._rows.values() for t in r.timestamps]
+        times = [t for r in self._rows.values() if r.timestamps for t in (min(r.timestamps), max(r.timestamps))]
         if rec.joints is not None and len(rec.joints):
             times += [int(rec.joints.timestamp_ns[0]), int(rec.joints.timestamp_ns[-1])]
         for s in rec.imu:
@@ -388,7 +426,7 @@ class EpisodeWriter:
         start, end = (min(times), max(times)) if times else (0, 0)
         main = self._specs.get(COLOR) or self._specs.get(DEPTH)
         depth = self._specs.get(DEPTH)
-        gaps = frames.column("gap_before").to_pylist()
+        dropped = pc.sum(frames.column("gap_before")).as_py() or 0
         return {
             "episode": rec.episode,
             "source": str(rec.source),
@@ -400,7 +438,7 @@ class EpisodeWriter:
             "depth_frames": len(self._rows[DEPTH].timestamps) if DEPTH in self._rows else 0,
             "joint_samples": len(rec.joints) if rec.joints is not None else 0,
             "imu_samples": sum(len(s) for s in rec.imu),
-            "dropped_frames": int(sum(gaps)),
+            "dropped_frames": int(dropped),
             "lost_frames": int(sum(rec.lost_frames.values())),
             "color_codec": self.options.codec if COLOR in self._specs else None,
             "width": main.width if main else None,

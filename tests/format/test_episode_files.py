@@ -5,13 +5,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 from fixture_paths import LEROBOT_BAG, LIBREALSENSE_BAG, needs_fixtures
 from mcap.reader import make_reader
 
 from rsdata.converters import realsense_ros1
 from rsdata.dataset import Dataset
-from rsdata.format.episode_writer import WriteOptions
+from rsdata.errors import SourceError
+from rsdata.format.episode_writer import EpisodeWriter, WriteOptions
+from rsdata.format.records import COLOR, DEPTH, Frame, Recording, StreamSpec
 from rsdata.ingest import ingest
 from rsdata.samples.realsense_bag import BagSpec, frame_pixels, write_realsense_bag
 
@@ -138,3 +141,51 @@ def test_real_bag_colour_is_exact_with_the_lossless_codec(tmp_path: Path) -> Non
     ep = Dataset(tmp_path / "ds").episode(0)
     source = [f.image for f in realsense_ros1.open_recording(LEROBOT_BAG).frames() if f.stream == "color"]
     assert np.array_equal(ep.color(0, 5), np.stack(source))
+
+
+def _recording(tmp_path: Path, frames: list[Frame]) -> Recording:
+    streams = (StreamSpec("color", COLOR, 8, 6, fps=30.0), StreamSpec("depth", DEPTH, 8, 6, fps=30.0, encoding="16UC1"))
+    return Recording(source=tmp_path / "made.bag", kind="test", episode="made", streams=streams,
+                     frames=lambda: iter(frames))
+
+
+def _frame(stream: str, ms: int, counter: int | None, sensor: int | None) -> Frame:
+    image = np.zeros((6, 8, 3), np.uint8) if stream == "color" else np.zeros((6, 8), np.uint16)
+    return Frame(stream, ms * 10**6, image, frame_counter=counter, sensor_timestamp_ns=sensor)
+
+
+def test_frames_table_keeps_missing_counters_and_sensor_times_as_nulls(tmp_path: Path) -> None:
+    # Colour at 0, 33, 100 ms (one frame dropped before the third: 67 ms at 30 fps is two periods);
+    # depth at 1 and 34 ms only. Hand-computed: colour 0 pairs depth 0, colour 1 depth 1, colour 2 none
+    # (66 ms from depth 1, tolerance 16.7 ms); depth's counters are missing, so its gaps come from time.
+    frames = [
+        _frame("color", 0, 10, 5), _frame("depth", 1, None, None), _frame("color", 33, 11, None),
+        _frame("depth", 34, None, 7), _frame("color", 100, 12, 9),
+    ]
+    writer = EpisodeWriter(_recording(tmp_path, frames), tmp_path / "ep", WriteOptions(codec="png"))
+    row = writer.write()
+    table = pq.read_table(tmp_path / "ep" / "frames.parquet").to_pydict()
+    assert table["stream"] == ["color"] * 3 + ["depth"] * 2
+    assert table["frame_index"] == [0, 1, 2, 0, 1]
+    assert table["timestamp_ns"] == [0, 33_000_000, 100_000_000, 1_000_000, 34_000_000]
+    assert table["frame_counter"] == [10, 11, 12, None, None]
+    assert table["sensor_timestamp_ns"] == [5, None, 9, None, 7]
+    assert table["gap_before"] == [0, 0, 0, 0, 0]  # colour's counters step by one: the device dropped nothing
+    assert table["pair_index"] == [0, 1, None, 0, 1]
+    assert table["keyframe_index"] == [0, 1, 2, 0, 1]
+    assert table["command"] == [None] * 5
+    assert (row["start_ns"], row["end_ns"], row["dropped_frames"]) == (0, 100_000_000, 0)
+
+
+def test_a_gap_in_time_counts_as_dropped_when_there_are_no_counters(tmp_path: Path) -> None:
+    frames = [_frame("color", 0, None, None), _frame("color", 33, None, None), _frame("color", 133, None, None)]
+    row = EpisodeWriter(_recording(tmp_path, frames), tmp_path / "ep", WriteOptions(codec="png")).write()
+    table = pq.read_table(tmp_path / "ep" / "frames.parquet").to_pydict()
+    assert table["gap_before"] == [0, 0, 2]  # 100 ms at 30 fps: three periods, two frames missing
+    assert row["dropped_frames"] == 2
+
+
+def test_a_counter_beyond_64_bits_is_a_located_source_error(tmp_path: Path) -> None:
+    frames = [_frame("color", 0, 1, None), _frame("color", 33, 2**64, None)]
+    with pytest.raises(SourceError, match=r"made\.bag.*color frame 1.*frame counter .* does not fit in 64 bits"):
+        EpisodeWriter(_recording(tmp_path, frames), tmp_path / "ep", WriteOptions(codec="png")).write()
