@@ -16,33 +16,170 @@ then file order.
 
 from __future__ import annotations
 
+import bisect
 import heapq
 import struct
+from array import array
 from collections import defaultdict
-from collections.abc import Collection, Iterator
-from typing import Any
+from collections.abc import Callable, Collection, Iterator, MutableMapping, Sequence
+from typing import Any, overload
 
 from rosbags.interfaces import Connection
 from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1 import ReaderError
+from rosbags.rosbag1.reader import Chunk, ChunkInfo
 
 _U32 = struct.Struct("<I")
 _MSGDATA, _CONNECTION = 2, 7
 
 
+class ChunkInfos(Sequence[ChunkInfo]):
+    """A bag's chunk infos as flat arrays: ~56 bytes a chunk where rosbags' ``ChunkInfo`` tuples take ~450.
+
+    Items are rosbags' own ``ChunkInfo``, made when asked for.
+    """
+
+    def __init__(self) -> None:
+        self.clear()
+
+    def clear(self) -> None:
+        self._pos, self._start, self._end = array("q"), array("q"), array("q")
+        self._first = array("q", [0])  # chunk k's connection counts are _cids/_counts[_first[k]:_first[k + 1]]
+        self._cids, self._counts = array("I"), array("I")
+
+    def append(self, info: ChunkInfo) -> None:
+        if not 0 <= info.pos < 2**63:
+            raise ReaderError(f"chunk info names chunk position {info.pos}, past any file")
+        self._pos.append(info.pos)
+        self._start.append(info.start_time)
+        self._end.append(info.end_time)
+        for cid, count in info.connection_counts.items():
+            self._cids.append(cid)
+            self._counts.append(count)
+        self._first.append(len(self._cids))
+
+    def __len__(self) -> int:
+        return len(self._pos)
+
+    @overload
+    def __getitem__(self, k: int) -> ChunkInfo: ...
+    @overload
+    def __getitem__(self, k: slice) -> list[ChunkInfo]: ...
+    def __getitem__(self, k: int | slice) -> ChunkInfo | list[ChunkInfo]:
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(len(self)))]
+        if k < 0:
+            k += len(self)
+        if not 0 <= k < len(self):
+            raise IndexError("chunk info index out of range")
+        a, b = self._first[k], self._first[k + 1]
+        return ChunkInfo(self._pos[k], self._start[k], self._end[k], dict(zip(self._cids[a:b], self._counts[a:b], strict=True)))
+
+
+class Chunks(MutableMapping[int, Chunk]):
+    """A bag's chunk headers (data position, size, decompressor) by chunk position, as flat arrays.
+
+    ~25 bytes a chunk where rosbags' ``Chunk`` tuples in a dict take ~250. A chunk
+    set again (tests wrap a decompressor to count its calls) is kept as given.
+    """
+
+    def __init__(self) -> None:
+        self.clear()
+
+    def clear(self) -> None:
+        self._pos, self._datapos, self._datasize = array("q"), array("q"), array("q")
+        self._codec, self._decompressors = array("B"), list[Callable[[bytes], bytes]]()
+        self._replaced: dict[int, Chunk] = {}
+
+    def __setitem__(self, pos: int, chunk: Chunk) -> None:
+        if pos in self._replaced or (self._pos and pos <= self._pos[-1]):
+            self._replaced[pos] = chunk  # not appended in file order: rosbags' open appends, tests replace
+            return
+        if chunk.decompressor not in self._decompressors:
+            self._decompressors.append(chunk.decompressor)
+        self._pos.append(pos)
+        self._datapos.append(chunk.datapos)
+        self._datasize.append(chunk.datasize)
+        self._codec.append(self._decompressors.index(chunk.decompressor))
+
+    def __getitem__(self, pos: int) -> Chunk:
+        if pos in self._replaced:
+            return self._replaced[pos]
+        k = bisect.bisect_left(self._pos, pos)
+        if k == len(self._pos) or self._pos[k] != pos:
+            raise KeyError(pos)
+        return Chunk(self._datasize[k], self._datapos[k], self._decompressors[self._codec[k]])
+
+    def __delitem__(self, pos: int) -> None:
+        raise TypeError("a bag's chunk table is read-only")
+
+    def __iter__(self) -> Iterator[int]:
+        yield from self._pos
+        yield from (p for p in self._replaced if not self._known(p))
+
+    def __len__(self) -> int:
+        return len(self._pos) + sum(1 for p in self._replaced if not self._known(p))
+
+    def _known(self, pos: int) -> bool:
+        k = bisect.bisect_left(self._pos, pos)
+        return k < len(self._pos) and self._pos[k] == pos
+
+
+class _Stored:
+    """What :meth:`LeanIndexReader.read_chunk_info` returns: the info itself went into :class:`ChunkInfos`."""
+
+
+_STORED = _Stored()
+
+
 class LeanIndexReader(Ros1Reader):
-    """rosbags' ROS1 reader without the per-message index in memory.
+    """rosbags' ROS1 reader with a bag's index kept small: no per-message index, flat chunk tables.
 
     ``Reader.open`` keeps an ``IndexData`` for every message (~140 bytes each,
-    ~4 kB a librealsense frame with its metadata and IMU): memory that grows with
-    the recording. Reading chunk by chunk needs only the chunk infos, so the index
-    records are still read and checked by rosbags but only counted.
+    ~4 kB a librealsense frame with its metadata and IMU) and a ``ChunkInfo`` and
+    ``Chunk`` for every chunk (~700 bytes): memory that grows with the recording,
+    ~90 MB for an hour of 640x480 RGB-D. Reading chunk by chunk needs only the
+    chunk infos, so the index records are still read and checked by rosbags but
+    only counted, and chunk infos and headers go to flat arrays as rosbags reads
+    them (:class:`ChunkInfos`, :class:`Chunks`: ~80 bytes a chunk), so no list of
+    tuples is built even while the bag opens.
     ``Reader.messages`` of this reader yields nothing: read it with :func:`messages`.
     """
 
+    @property  # type: ignore[override]
+    def chunk_infos(self) -> ChunkInfos:
+        return self._chunk_infos
+
+    @chunk_infos.setter
+    def chunk_infos(self, value: list[Any]) -> None:
+        """rosbags sets ``[]`` (init, close) or the list of what :meth:`read_chunk_info` returned (open)."""
+        if not hasattr(self, "_chunk_infos"):
+            self._chunk_infos = ChunkInfos()
+        if not value:
+            self._chunk_infos.clear()
+        elif any(v is not _STORED for v in value) or len(value) != len(self._chunk_infos):
+            raise TypeError("LeanIndexReader: chunk infos come from read_chunk_info")
+
+    @property  # type: ignore[override]
+    def chunks(self) -> Chunks:
+        return self._chunks
+
+    @chunks.setter
+    def chunks(self, value: dict[int, Chunk]) -> None:
+        """rosbags sets ``{}`` and then adds each chunk header as it reads it."""
+        if value:
+            raise TypeError("LeanIndexReader: chunk headers are added one by one")
+        self._chunks = Chunks()
+
     def open(self) -> None:
         self._counts: dict[int, int] = {}
+        self._chunk_infos = ChunkInfos()
         super().open()
         self.connections = [Connection(*c[0:5], self._counts.get(c.id, 0), *c[6:]) for c in self.connections]
+
+    def read_chunk_info(self) -> Any:
+        self._chunk_infos.append(super().read_chunk_info())  # rosbags' own parsing and checks of the record
+        return _STORED
 
     def read_index_data(self, pos: int, indexes: dict[int, list[Any]]) -> None:
         scratch: dict[int, list[Any]] = defaultdict(list)

@@ -9,8 +9,9 @@ byte what ``mcap.writer.Writer`` writes (zstd is deterministic at a given level)
 only where the CPU time is spent changes.
 
 The writer's state is mcap's own; this subclass replaces only its private
-chunk-finalising step (name-mangled ``_Writer__*`` attributes of mcap 1.x,
-pinned in ``pyproject.toml``) and writes anything that is not a chunk only once
+chunk-finalising step and its list of chunk indexes (:class:`PackedChunkIndexes`,
+so that what it keeps until ``finish`` is small) (name-mangled ``_Writer__*``
+attributes of mcap 1.x, pinned in ``pyproject.toml``) and writes anything that is not a chunk only once
 the chunks before it are written. ``flush()`` closes the chunk in progress, as
 mcap's does; closed chunks reach the stream as their compression finishes, and
 :meth:`drain` (called by ``finish``, ``add_metadata`` and ``add_attachment``)
@@ -19,20 +20,24 @@ waits for all of them.
 
 from __future__ import annotations
 
+import struct
 import threading
 import zlib
 from collections import deque
+from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import lz4.frame
 import zstandard
+from mcap.data_stream import RecordBuilder
 from mcap.records import Chunk, ChunkIndex, MessageIndex
 from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
 _LOCAL = threading.local()
+_RECORD_LENGTH = struct.Struct("<Q")
 
 
 @dataclass(frozen=True)
@@ -60,11 +65,52 @@ def _pack(compression: CompressionType, data: bytes, crc: bool) -> tuple[str, by
     return name, packed, zlib.crc32(data) if crc else 0
 
 
+class _Record:
+    """One serialised record, written as is into mcap's summary."""
+
+    def __init__(self, data: memoryview) -> None:
+        self._data = data
+
+    def write(self, stream: RecordBuilder) -> None:
+        stream.write(self._data)
+
+
+class PackedChunkIndexes:
+    """The chunk indexes an MCAP writer keeps for its summary, kept as their serialised records.
+
+    mcap's writer holds a ``ChunkIndex`` object for every chunk until ``finish``
+    (~600 bytes each, ~40 MB for an hour of RGB-D at 1 MiB chunks); their records
+    are ~100 bytes, the size they take in the summary anyway. Iterating yields
+    objects whose ``write`` copies one record, which is all ``Writer.finish`` asks.
+    """
+
+    def __init__(self) -> None:
+        self._records = bytearray()
+        self._count = 0
+        self._builder = RecordBuilder()
+
+    def append(self, index: ChunkIndex) -> None:
+        index.write(self._builder)
+        self._records += self._builder.end()
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __iter__(self) -> Iterator[_Record]:
+        data, off = memoryview(self._records), 0
+        while off < len(data):
+            end = off + 9 + _RECORD_LENGTH.unpack_from(data, off + 1)[0]  # opcode, uint64 length, body
+            yield _Record(data[off:end])
+            off = end
+
+
 class ParallelChunkWriter(McapWriter):
     """An MCAP writer whose closed chunks are compressed on ``pool``; at most ``depth`` wait at once."""
 
     def __init__(self, output: Any, *, pool: ThreadPoolExecutor, depth: int = 4, **kwargs: Any) -> None:
         super().__init__(output, **kwargs)
+        self._Writer__chunk_indices = PackedChunkIndexes()
         self._pool = pool
         self._depth = max(1, depth)
         self._closed: deque[_Closed] = deque()
@@ -111,7 +157,7 @@ class ParallelChunkWriter(McapWriter):
                 message_index.write(records)
         index.message_index_length = records.count
         self._Writer__flush()  # type: ignore[attr-defined]
-        self._Writer__chunk_indices.append(index)  # type: ignore[attr-defined]
+        self._Writer__chunk_indices.append(index)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self.drain()

@@ -116,3 +116,64 @@ def test_opening_a_recording_and_reading_its_frames_decompresses_each_chunk_once
         chunks = list(ros1.chunks)
     assert len(frames) == 24
     assert calls == dict.fromkeys(chunks, 1)
+
+
+def lean_and_rosbags_tables(bag: Path) -> tuple[tuple[list, dict], tuple[list, dict]]:
+    with ros1_chunks.LeanIndexReader(bag) as lean, Reader(bag) as plain:
+        return (list(lean.chunk_infos), dict(lean.chunks)), (list(plain.chunk_infos), dict(plain.chunks))
+
+
+@needs_fixtures
+@pytest.mark.parametrize("name", REAL_BAGS, ids=lambda n: Path(n).name)
+def test_the_flat_chunk_tables_hold_what_rosbags_reads_from_real_bags(name: str) -> None:
+    lean, plain = lean_and_rosbags_tables(FIXTURES / name)
+    assert lean == plain
+
+
+def test_the_flat_chunk_tables_hold_what_rosbags_reads(tmp_path: Path) -> None:
+    bag = write_realsense_bag(tmp_path / "rs.bag", BagSpec(frames=12, compression="bz2", imu=True))
+    (infos, chunks), plain = lean_and_rosbags_tables(bag)
+    assert (infos, chunks) == plain
+    with ros1_chunks.LeanIndexReader(bag) as lean:
+        assert lean.chunk_infos[-1] == infos[-1] and lean.chunk_infos[1:3] == infos[1:3]
+        assert (lean.start_time, lean.end_time) == (min(i.start_time for i in infos), max(i.end_time for i in infos))
+        with pytest.raises(IndexError):
+            lean.chunk_infos[len(infos)]
+        with pytest.raises(KeyError):
+            lean.chunks[infos[0].pos + 1]
+
+
+def test_a_bags_index_costs_under_a_fifth_of_rosbags_memory_while_it_opens_and_after(tmp_path: Path) -> None:
+    """tracemalloc's peak while opening and what stays open, against rosbags' own Reader on the same bag."""
+    import tracemalloc
+
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store, bag = get_typestore(Stores.ROS1_NOETIC), tmp_path / "many-chunks.bag"
+    String = store.types["std_msgs/msg/String"]
+    with Writer(bag) as writer:
+        writer.chunk_threshold = 2048  # ~20 messages a chunk: hundreds of chunks
+        conns = [writer.add_connection(t, String.__msgtype__, typestore=store) for t in ("/a", "/b", "/c")]
+        for i in range(6000):
+            writer.write(conns[i % 3], i * 10**6, store.serialize_ros1(String(data=f"message {i:06d} " * 6), String.__msgtype__))
+
+    def cost(reader_class: type) -> tuple[int, int, int]:
+        tracemalloc.start()
+        try:
+            reader = reader_class(bag)
+            reader.open()
+            live, peak = tracemalloc.get_traced_memory()
+            chunks = len(reader.chunk_infos)
+            reader.close()
+        finally:
+            tracemalloc.stop()
+        return live, peak, chunks
+
+    lean_live, lean_peak, chunks = cost(ros1_chunks.LeanIndexReader)
+    plain_live, plain_peak, plain_chunks = cost(Reader)
+    assert chunks == plain_chunks > 200
+    # rosbags' Reader also keeps the per-message index (~140 B a message); its chunk tables alone are ~700 B a chunk
+    assert plain_live > 700 * chunks
+    assert lean_live < 200 * chunks  # everything the open reader keeps, its connections too (measured: ~130)
+    assert lean_peak < plain_peak / 5  # no list of tuples while it opens either (measured: a twentieth)

@@ -61,3 +61,53 @@ def test_a_compression_error_reaches_the_caller() -> None:
 
     with Broken(1) as pool, pytest.raises(MemoryError, match="no room"):
         script(ParallelChunkWriter(io.BytesIO(), pool=pool, chunk_size=200_000), 0)
+
+
+class _Sink(io.RawIOBase):
+    """A stream that keeps nothing: what the writer holds in memory is all that tracemalloc sees grow."""
+
+    def __init__(self) -> None:
+        self.size = 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, data) -> int:  # type: ignore[no-untyped-def, override]
+        self.size += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.size
+
+
+def held_per_chunk(make: object, chunks: int) -> float:
+    """Bytes the writer holds per chunk once ``chunks`` one-message chunks are written (before ``finish``)."""
+    import tracemalloc
+
+    writer = make(_Sink())  # type: ignore[operator]
+    writer.start(profile="test", library="test")
+    schema = writer.register_schema(name="raw", encoding="", data=b"")
+    channels = [writer.register_channel(topic=f"/{k}", message_encoding="raw", schema_id=schema) for k in range(2)]
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for i in range(chunks):
+            writer.add_message(channels[i % 2], log_time=i, data=b"x" * 100, publish_time=i)
+            writer.add_message(channels[1 - i % 2], log_time=i, data=b"y" * 100, publish_time=i)
+            writer.flush()
+        if hasattr(writer, "drain"):
+            writer.drain()
+        held = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    writer.finish()
+    return held / chunks
+
+
+def test_the_chunk_indexes_kept_until_finish_are_their_records_not_objects() -> None:
+    mcap_own = held_per_chunk(lambda out: McapWriter(out, chunk_size=1 << 20), 2000)
+    with ThreadPoolExecutor(2) as pool:
+        ours = held_per_chunk(lambda out: ParallelChunkWriter(out, pool=pool, chunk_size=1 << 20), 2000)
+    # a chunk index record with two channels is 97 bytes (MCAP spec: a 9-byte head, then 8+8+8+8+4+2*10+8+4+"zstd"+8+8);
+    # measured: ~107 a chunk against mcap's own ~530
+    assert ours < 150 < 400 < mcap_own
