@@ -436,8 +436,20 @@ def check_row_counts(dataset: Dataset) -> list[Finding]:
 
 
 _ROW_COLUMNS: dict[str, list[str] | None] = {  # what the row checks read of each table: columns, not Python rows
-    "episode": None, "frames": ["stream", "frame_index", "timestamp_ns"], "joints": ["timestamp_ns"], "imu": ["sensor"],
+    "episode": None, "frames": ["stream", "frame_index", "timestamp_ns"], "joints": ["timestamp_ns"],
 }
+
+
+def _sensor_counts(path: Path) -> Counter[str]:
+    """Rows per sensor of an ``imu`` table, counted a batch at a time: an hour of D435i IMU is 2.3 million rows."""
+    counts: Counter[str] = Counter()
+    with pq.ParquetFile(path) as table:
+        if "sensor" not in table.schema_arrow.names:
+            raise pa.ArrowInvalid(f"no column 'sensor' in {', '.join(table.schema_arrow.names)}")
+        for batch in table.iter_batches(batch_size=1 << 16, columns=["sensor"]):
+            for item in pc.value_counts(batch.column(0)).to_pylist():
+                counts[item["values"]] += item["counts"]
+    return counts
 _NO_ROWS = (np.zeros(0, np.float64), np.zeros(0, np.int64), np.zeros(0, bool))
 
 
@@ -475,14 +487,21 @@ def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
     except (*_DAMAGE, OSError, AttributeError) as exc:
         bad("row-count", MCAP, f"message counts unreadable, rows not compared: {exc or type(exc).__name__}")
         return out
-    tables: dict[str, pa.Table] = {}
+    tables: dict[str, pa.Table] = {}  # the tables that read (an unlisted one reads as empty)
     for name, columns in _ROW_COLUMNS.items():
         try:
             file = TABLE_FILES[name]
             tables[name] = pq.read_table(folder / file, columns=columns) if file in entry.files else pa.table({})
         except (OSError, pa.ArrowException) as exc:
             bad("row-count", name, f"table does not read: {exc}")
-    frames, joints, imu = (tables.get(t, pa.table({})) for t in ("frames", "joints", "imu"))
+    sensors: Counter[str] = Counter()
+    try:
+        if TABLE_FILES["imu"] in entry.files:
+            sensors = _sensor_counts(folder / TABLE_FILES["imu"])
+        tables["imu"] = pa.table({})  # counted, not kept
+    except (OSError, pa.ArrowException) as exc:
+        bad("row-count", "imu", f"table does not read: {exc}")
+    frames, joints = (tables.get(t, pa.table({})) for t in ("frames", "joints"))
     per_stream = _per_stream(frames)
     image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
     for stream in sorted(set(per_stream) | image_streams) if "frames" in tables else ():
@@ -499,10 +518,6 @@ def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
             at = int(back[0]) + 1
             bad("timestamp-order", "frames", f"stream {stream}: timestamp_ns decreases or is null at {at}", at)
     n_joints = joints.num_rows
-    sensors: Counter[str] = Counter()
-    if "sensor" in imu.column_names:
-        for item in pc.value_counts(imu.column("sensor")).to_pylist():
-            sensors[item["values"]] += item["counts"]
     if "joints" in tables and n_joints != topics["/joints"]:
         bad("row-count", "joints", f"{n_joints} rows, {topics['/joints']} messages on /joints")
     for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():

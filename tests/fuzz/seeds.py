@@ -10,6 +10,7 @@ samples and write wrong types, NaNs and huge numbers into fields.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import re
@@ -76,7 +77,10 @@ def real(name: str) -> Path | None:
 
 @cache
 def _root() -> Path:
-    return Path(tempfile.mkdtemp(prefix="rsdata-fuzz-seeds-"))
+    """One temporary folder for the session's generated seeds, removed when the test process exits."""
+    root = Path(tempfile.mkdtemp(prefix="rsdata-fuzz-seeds-"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
+    return root
 
 
 @cache

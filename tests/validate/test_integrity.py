@@ -7,6 +7,7 @@ import struct
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
@@ -208,6 +209,26 @@ def test_deleted_joint_and_imu_rows_break_the_row_counts(ds: Path, table: str, t
     (count,) = only(findings, "row-count")
     assert count.file == str(path) and count.message.endswith(f"messages on {topic}")
     assert only(findings, "episode-row")
+
+
+def test_imu_rows_are_counted_across_row_groups(ds: Path) -> None:
+    """The imu table is counted a batch at a time: rows in many small row groups count as one table."""
+    path = episode_dir(ds) / "imu.parquet"
+    table = pq.read_table(path)
+    pq.write_table(table, path, row_group_size=7)
+    assert pq.ParquetFile(path).metadata.num_row_groups > 3
+    assert only(check_row_counts(Dataset(ds)), "row-count") == []
+    pq.write_table(pa.concat_tables([table, table.slice(0, 1)]), path, row_group_size=7)  # one row too many
+    (count,) = only(check_row_counts(Dataset(ds)), "row-count")
+    sensor = table.column("sensor")[0].as_py()
+    assert count.message.startswith(f"{pc.sum(pc.equal(table.column('sensor'), sensor)).as_py() + 1} {sensor} rows")
+
+
+def test_an_imu_table_without_its_sensor_column_does_not_read(ds: Path) -> None:
+    path = episode_dir(ds) / "imu.parquet"
+    pq.write_table(pq.read_table(path).drop_columns(["sensor"]), path)
+    (count,) = only(check_row_counts(Dataset(ds)), "row-count")
+    assert count.file == str(path) and count.message.startswith("table does not read: no column 'sensor'")
 
 
 def test_statistics_that_disagree_with_the_frames_table_are_a_row_count_finding(ds: Path) -> None:
