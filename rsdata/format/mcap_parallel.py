@@ -9,10 +9,11 @@ byte what ``mcap.writer.Writer`` writes (zstd is deterministic at a given level)
 only where the CPU time is spent changes.
 
 The writer's state is mcap's own; this subclass replaces only its private
-chunk-finalising step and its list of chunk indexes (:class:`PackedChunkIndexes`,
-so that what it keeps until ``finish`` is small) (name-mangled ``_Writer__*``
-attributes of mcap 1.x, pinned in ``pyproject.toml``) and writes anything that is not a chunk only once
-the chunks before it are written. ``flush()`` closes the chunk in progress, as
+chunk-finalising step and its list of chunk indexes (name-mangled ``_Writer__*``
+attributes of mcap 1.x, pinned in ``pyproject.toml``), and writes anything that
+is not a chunk only once the chunks before it are written. The chunk indexes are
+kept as their records (:class:`PackedChunkIndexes`), so what the writer holds
+until ``finish`` stays small. ``flush()`` closes the chunk in progress, as
 mcap's does; closed chunks reach the stream as their compression finishes, and
 :meth:`drain` (called by ``finish``, ``add_metadata`` and ``add_attachment``)
 waits for all of them.
@@ -79,8 +80,8 @@ class PackedChunkIndexes:
     """The chunk indexes an MCAP writer keeps for its summary, kept as their serialised records.
 
     mcap's writer holds a ``ChunkIndex`` object for every chunk until ``finish``
-    (~600 bytes each, ~40 MB for an hour of RGB-D at 1 MiB chunks); their records
-    are ~100 bytes, the size they take in the summary anyway. Iterating yields
+    (~530 bytes each, ~13 MB for the ~25,000 chunks of an hour of RGB-D at 1 MiB);
+    their records are ~100 bytes, the size they take in the summary anyway. Iterating yields
     objects whose ``write`` copies one record, which is all ``Writer.finish`` asks.
     """
 

@@ -450,6 +450,8 @@ def _sensor_counts(path: Path) -> Counter[str]:
             for item in pc.value_counts(batch.column(0)).to_pylist():
                 counts[item["values"]] += item["counts"]
     return counts
+
+
 _NO_ROWS = (np.zeros(0, np.float64), np.zeros(0, np.int64), np.zeros(0, bool))
 
 
