@@ -87,8 +87,8 @@ def _rows(dataset: Path, clips: list[Any]) -> Iterator[dict[str, Any]]:
     ds, name, counters = Dataset(dataset), None, {}
     for c in clips:
         if c.episode != name:  # clips come episode by episode
-            name = c.episode
-            rows_ = ds.episode(name).stream_frames(primary_stream(ds.episode(name)))
+            name, ep = c.episode, ds.episode(c.episode)
+            rows_ = ep.stream_frames(primary_stream(ep))
             counters = dict(zip(rows_["frame_index"].astype(int), frame_numbers(rows_).tolist(), strict=True))
         yield {
             "episode": c.episode,

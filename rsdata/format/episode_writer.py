@@ -80,6 +80,11 @@ class _Nullable:
         return pa.array(np.frombuffer(self.values, np.int64), type=pa.int64(), mask=mask if mask.any() else None)
 
 
+def _repeated(text: str, n: int) -> pa.Array:
+    """A string column holding ``text`` ``n`` times (the episode id, a stream or sensor name)."""
+    return pa.repeat(pa.scalar(text, pa.string()), n)
+
+
 @dataclass
 class _StreamRows:
     """What the frames table needs of a stream's frames, kept as typed arrays.
@@ -371,8 +376,8 @@ class EpisodeWriter:
             pair = pairs.get(name)
             parts.append(pa.table(
                 {
-                    "episode": pa.repeat(pa.scalar(self.recording.episode, pa.string()), n),
-                    "stream": pa.repeat(pa.scalar(name, pa.string()), n),
+                    "episode": _repeated(self.recording.episode, n),
+                    "stream": _repeated(name, n),
                     "frame_index": np.arange(n, dtype=np.int32),
                     "timestamp_ns": stamps[name],
                     "sensor_timestamp_ns": rows.sensor.arrow(),
@@ -405,8 +410,8 @@ class EpisodeWriter:
                     n = len(stamps)
                     out.write_table(pa.table(
                         {
-                            "episode": pa.repeat(pa.scalar(self.recording.episode, pa.string()), n),
-                            "sensor": pa.repeat(pa.scalar(s.sensor, pa.string()), n),
+                            "episode": _repeated(self.recording.episode, n),
+                            "sensor": _repeated(s.sensor, n),
                             "timestamp_ns": stamps,
                             "x": xyz[:, 0],
                             "y": xyz[:, 1],
@@ -417,7 +422,7 @@ class EpisodeWriter:
 
     def _episode_row(self, frames: pa.Table) -> dict[str, Any]:
         rec = self.recording
-        times = [t for r in self._rows.values() if r.timestamps for t in (min(r.timestamps), max(r.timestamps))]
+        times = [t for r in self._rows.values() if r.timestamps for t in (r.timestamps[0], r.timestamps[-1])]  # ordered
         if rec.joints is not None and len(rec.joints):
             times += [int(rec.joints.timestamp_ns[0]), int(rec.joints.timestamp_ns[-1])]
         for s in rec.imu:

@@ -497,12 +497,13 @@ def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
         except (OSError, pa.ArrowException) as exc:
             bad("row-count", name, f"table does not read: {exc}")
     sensors: Counter[str] = Counter()
+    imu_read = True
     try:
         if TABLE_FILES["imu"] in entry.files:
             sensors = _sensor_counts(folder / TABLE_FILES["imu"])
-        tables["imu"] = pa.table({})  # counted, not kept
     except (OSError, pa.ArrowException) as exc:
         bad("row-count", "imu", f"table does not read: {exc}")
+        imu_read = False
     frames, joints = (tables.get(t, pa.table({})) for t in ("frames", "joints"))
     per_stream = _per_stream(frames)
     image_streams = {t.split("/")[1] for t in topics if t.endswith("/image") and t.count("/") == 2}
@@ -522,11 +523,11 @@ def _episode_rows(dataset: Dataset, entry: EpisodeEntry) -> list[Finding]:
     n_joints = joints.num_rows
     if "joints" in tables and n_joints != topics["/joints"]:
         bad("row-count", "joints", f"{n_joints} rows, {topics['/joints']} messages on /joints")
-    for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if "imu" in tables else ():
+    for sensor in sorted(set(sensors) | {t[5:] for t in topics if t.startswith("/imu/")}) if imu_read else ():
         if sensors[sensor] != topics[f"/imu/{sensor}"]:
             bad("row-count", "imu", f"{sensors[sensor]} {sensor} rows, {topics[f'/imu/{sensor}']} messages "
                 f"on /imu/{sensor}")
-    if "episode" not in tables or len(tables) < 4:  # a table that does not read is reported above
+    if len(tables) < len(_ROW_COLUMNS) or not imu_read:  # a table that does not read is reported above
         return out
     row = tables["episode"].to_pydict()
     if len(row.get("episode", [])) != 1:
